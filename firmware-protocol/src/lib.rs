@@ -1,0 +1,7 @@
+//! Wire formats of the DyRET robot, shared by the daemon, the simulator and device firmware.
+//!
+//! `#![no_std]`, no allocation, sans-IO: every encoder writes into a caller-provided buffer and every
+//! decoder is fed bytes by its caller.
+#![no_std]
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]

@@ -1,0 +1,1 @@
+//! One module per `dyret` subcommand: argument structs (clap) and the glue that runs them.

@@ -1,0 +1,4 @@
+//! dyret: the on-robot software for evolving the gaits of the DyRET legged robot.
+//!
+//! See the README for the layout; each module holds one layer of the stack.
+#![forbid(unsafe_code)]

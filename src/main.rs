@@ -1,0 +1,28 @@
+//! The `dyret` command line: one subcommand per job, each defined in its own module under `cli/`.
+use clap::{Parser, Subcommand};
+
+mod cli;
+
+/// dyret: evolve the gaits of the DyRET legged robot, on the robot or in simulation.
+#[derive(Parser, Debug)]
+#[command(name = "dyret", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Print what this build of dyret contains.
+    Version,
+}
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Version => {
+            println!("dyret {}", env!("CARGO_PKG_VERSION"));
+            Ok(())
+        }
+    }
+}
