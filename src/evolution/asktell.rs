@@ -1,0 +1,703 @@
+//! The NSGA-II engine behind an ask/tell interface, resumable from JSON.
+//!
+//! The engine holds one *pending generation* of genotypes. [`Nsga2::ask`] hands out the ones not yet
+//! handed out, each under a fresh id; [`Nsga2::tell`] records a fitness (objectives maximised) in any
+//! order; [`Nsga2::discard`] puts an individual back so the next `ask` re-issues the same genotype
+//! under a new id (ids are never reused, so a stale result of a discarded evaluation cannot be told
+//! by mistake). When the last individual is told the generation is complete: the first one becomes
+//! the parent population, later ones go through elitist (μ + λ) survival with the parents, and the
+//! next generation's children are bred at once (tournaments, optional SBX, Gaussian mutation).
+//!
+//! The RNG is used only when a generation is created, never by ask/tell/discard, so how the
+//! evaluations are scheduled, retried or interrupted cannot change the run. The whole state —
+//! configuration, RNG, parents, pending generation, counters — serialises to JSON (floats round-trip
+//! exactly: serde_json's `float_roundtrip` feature is on), so a resumed run continues bit for bit as
+//! an uninterrupted one.
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use super::crossover::{SbxConfig, SbxError};
+use super::mutation::{MutationConfig, MutationError};
+use super::selection::{select_parents, survivors};
+use super::sort::sort_fronts;
+
+/// Engine settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Nsga2Config {
+    /// μ = λ: parents kept and children bred per generation (at least 2).
+    pub population_size: usize,
+    /// Genes per genotype, each in [0, 1].
+    pub genotype_len: usize,
+    /// Objectives per fitness, all maximised (DyRET: 2, speed and stability).
+    pub objectives: usize,
+    /// Gaussian mutation (default: the paper's σ = 1/6 on every gene, reflected).
+    pub mutation: MutationConfig,
+    /// SBX crossover; `None` (the default and the paper's setting) breeds mutated copies.
+    pub crossover: Option<SbxConfig>,
+}
+
+impl Nsga2Config {
+    /// The paper's settings for a given population size and genotype length: two objectives,
+    /// default mutation, no crossover.
+    pub fn new(population_size: usize, genotype_len: usize) -> Self {
+        Self {
+            population_size,
+            genotype_len,
+            objectives: 2,
+            mutation: MutationConfig::default(),
+            crossover: None,
+        }
+    }
+
+    /// Checks every setting.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.population_size < 2 {
+            return Err(ConfigError::PopulationSize(self.population_size));
+        }
+        if self.genotype_len == 0 {
+            return Err(ConfigError::EmptyGenotype);
+        }
+        if self.objectives == 0 {
+            return Err(ConfigError::NoObjectives);
+        }
+        self.mutation.validate()?;
+        if let Some(sbx) = &self.crossover {
+            sbx.validate()?;
+        }
+        Ok(())
+    }
+}
+
+/// An unusable engine configuration.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ConfigError {
+    /// Fewer than two individuals.
+    #[error("population size must be at least 2, got {0}")]
+    PopulationSize(usize),
+    /// A genotype needs at least one gene.
+    #[error("genotype length must be at least 1")]
+    EmptyGenotype,
+    /// A fitness needs at least one objective.
+    #[error("there must be at least one objective")]
+    NoObjectives,
+    /// Bad mutation settings.
+    #[error(transparent)]
+    Mutation(#[from] MutationError),
+    /// Bad crossover settings.
+    #[error(transparent)]
+    Crossover(#[from] SbxError),
+}
+
+/// A misuse of ask/tell/discard; the engine's state is unchanged by a call that returns one.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum AskTellError {
+    /// No individual of the pending generation is out under this id.
+    #[error("no individual of the pending generation is issued under id {0}")]
+    UnknownId(u64),
+    /// This id was already told; discard it first to replace its fitness.
+    #[error("individual {0} has already been told")]
+    AlreadyTold(u64),
+    /// The fitness has the wrong number of objectives.
+    #[error("expected {expected} objectives, got {got}")]
+    ObjectiveCount {
+        /// Objectives per fitness in the configuration.
+        expected: usize,
+        /// Objectives given.
+        got: usize,
+    },
+    /// A NaN or infinite objective.
+    #[error("objective {index} of individual {id} is not finite")]
+    NonFinite {
+        /// The individual.
+        id: u64,
+        /// Which objective.
+        index: usize,
+    },
+}
+
+/// Why a saved state cannot be restored.
+#[derive(Debug, Error)]
+pub enum StateError {
+    /// Not valid JSON for an engine state.
+    #[error("engine state is not valid JSON: {0}")]
+    Json(#[from] serde_json::Error),
+    /// The saved configuration is unusable.
+    #[error("saved configuration: {0}")]
+    Config(#[from] ConfigError),
+    /// The parts of the state contradict each other.
+    #[error("inconsistent engine state: {0}")]
+    Inconsistent(String),
+}
+
+/// A genotype to evaluate, under the id to tell its fitness with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Candidate {
+    /// Identifies this issue of the individual in `tell` and `discard`.
+    pub id: u64,
+    /// The genes, each in [0, 1].
+    pub genotype: Vec<f64>,
+}
+
+/// An evaluated member of the population.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Individual {
+    /// The genes, each in [0, 1].
+    pub genotype: Vec<f64>,
+    /// Its fitness, all objectives maximised.
+    pub objectives: Vec<f64>,
+}
+
+/// What a successful `tell` did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TellOutcome {
+    /// Recorded; some of the generation are still untold.
+    Recorded,
+    /// That was the last one: the engine moved on and the new generation can be asked for.
+    GenerationComplete {
+        /// The generation now pending.
+        next_generation: u64,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "state", rename_all = "snake_case")]
+enum SlotState {
+    /// Waiting to be asked for.
+    Pending,
+    /// Handed out, waiting for its fitness.
+    Issued { id: u64 },
+    /// Evaluated.
+    Told { id: u64, objectives: Vec<f64> },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Slot {
+    genotype: Vec<f64>,
+    #[serde(flatten)]
+    state: SlotState,
+}
+
+/// NSGA-II with an ask/tell interface; see the module documentation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Nsga2 {
+    config: Nsga2Config,
+    rng: ChaCha8Rng,
+    /// Index of the pending generation (0 is the uniform random initial population).
+    generation: u64,
+    /// The current parents; empty until generation 0 completes.
+    parents: Vec<Individual>,
+    /// The pending generation, in breeding order (this order, not the telling order, is what
+    /// survival sees).
+    pending: Vec<Slot>,
+    next_id: u64,
+    /// Evaluations of completed generations.
+    completed_evaluations: u64,
+    /// Evaluations thrown away with `discard`.
+    discarded: u64,
+}
+
+impl Nsga2 {
+    /// A new run: validates `config` and draws the initial population uniformly in [0, 1]ⁿ
+    /// from a ChaCha8 generator seeded with `seed`.
+    pub fn new(config: Nsga2Config, seed: u64) -> Result<Self, ConfigError> {
+        config.validate()?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let pending = (0..config.population_size)
+            .map(|_| Slot {
+                genotype: (0..config.genotype_len)
+                    .map(|_| rng.random::<f64>())
+                    .collect(),
+                state: SlotState::Pending,
+            })
+            .collect();
+        Ok(Self {
+            config,
+            rng,
+            generation: 0,
+            parents: Vec::new(),
+            pending,
+            next_id: 0,
+            completed_evaluations: 0,
+            discarded: 0,
+        })
+    }
+
+    /// Issues every individual of the pending generation that is not out yet (initially all of
+    /// them; after discards, those). Returns an empty list while all are out or told.
+    pub fn ask(&mut self) -> Vec<Candidate> {
+        let mut issued = Vec::new();
+        for slot in &mut self.pending {
+            if slot.state == SlotState::Pending {
+                let id = self.next_id;
+                self.next_id += 1;
+                slot.state = SlotState::Issued { id };
+                issued.push(Candidate {
+                    id,
+                    genotype: slot.genotype.clone(),
+                });
+            }
+        }
+        issued
+    }
+
+    /// The individuals handed out and not yet told (e.g. to re-dispatch them after a restart).
+    pub fn issued(&self) -> Vec<Candidate> {
+        self.pending
+            .iter()
+            .filter_map(|slot| match slot.state {
+                SlotState::Issued { id } => Some(Candidate {
+                    id,
+                    genotype: slot.genotype.clone(),
+                }),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// Records the fitness of individual `id` (all objectives maximised). The last one of a
+    /// generation completes it.
+    pub fn tell(&mut self, id: u64, objectives: &[f64]) -> Result<TellOutcome, AskTellError> {
+        if objectives.len() != self.config.objectives {
+            return Err(AskTellError::ObjectiveCount {
+                expected: self.config.objectives,
+                got: objectives.len(),
+            });
+        }
+        if let Some(index) = objectives.iter().position(|v| !v.is_finite()) {
+            return Err(AskTellError::NonFinite { id, index });
+        }
+        let slot = self.slot_mut(id)?;
+        if matches!(slot.state, SlotState::Told { .. }) {
+            return Err(AskTellError::AlreadyTold(id));
+        }
+        slot.state = SlotState::Told {
+            id,
+            objectives: objectives.to_vec(),
+        };
+        if self
+            .pending
+            .iter()
+            .all(|s| matches!(s.state, SlotState::Told { .. }))
+        {
+            self.complete_generation();
+            Ok(TellOutcome::GenerationComplete {
+                next_generation: self.generation,
+            })
+        } else {
+            Ok(TellOutcome::Recorded)
+        }
+    }
+
+    /// Takes individual `id` (issued or already told) back: its fitness, if any, is forgotten and
+    /// the next `ask` re-issues the same genotype under a new id.
+    pub fn discard(&mut self, id: u64) -> Result<(), AskTellError> {
+        let slot = self.slot_mut(id)?;
+        let was_told = matches!(slot.state, SlotState::Told { .. });
+        slot.state = SlotState::Pending;
+        if was_told {
+            self.discarded += 1;
+        }
+        Ok(())
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &Nsga2Config {
+        &self.config
+    }
+
+    /// Index of the pending generation (0: the initial population is being evaluated).
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// Fitnesses recorded and kept: completed generations plus those told in the pending one.
+    pub fn evaluations(&self) -> u64 {
+        let told = self
+            .pending
+            .iter()
+            .filter(|s| matches!(s.state, SlotState::Told { .. }))
+            .count();
+        self.completed_evaluations + told as u64
+    }
+
+    /// Evaluations that were told and then discarded.
+    pub fn discarded(&self) -> u64 {
+        self.discarded
+    }
+
+    /// The current parent population (empty until generation 0 is complete).
+    pub fn population(&self) -> &[Individual] {
+        &self.parents
+    }
+
+    /// The parents no other parent dominates.
+    pub fn pareto_front(&self) -> Vec<&Individual> {
+        let objectives: Vec<&[f64]> = self
+            .parents
+            .iter()
+            .map(|p| p.objectives.as_slice())
+            .collect();
+        sort_fronts(&objectives)
+            .into_iter()
+            .next()
+            .unwrap_or_default()
+            .into_iter()
+            .map(|i| &self.parents[i])
+            .collect()
+    }
+
+    /// The whole state as JSON.
+    pub fn to_json(&self) -> Result<String, StateError> {
+        Ok(serde_json::to_string(self)?)
+    }
+
+    /// Restores a state saved by [`Nsga2::to_json`], checking that it is consistent.
+    pub fn from_json(json: &str) -> Result<Self, StateError> {
+        let state: Self = serde_json::from_str(json)?;
+        state.check()?;
+        Ok(state)
+    }
+
+    fn slot_mut(&mut self, id: u64) -> Result<&mut Slot, AskTellError> {
+        self.pending
+            .iter_mut()
+            .find(|s| match s.state {
+                SlotState::Issued { id: i } | SlotState::Told { id: i, .. } => i == id,
+                SlotState::Pending => false,
+            })
+            .ok_or(AskTellError::UnknownId(id))
+    }
+
+    fn complete_generation(&mut self) {
+        let told: Vec<Individual> = std::mem::take(&mut self.pending)
+            .into_iter()
+            .map(|slot| Individual {
+                objectives: match slot.state {
+                    SlotState::Told { objectives, .. } => objectives,
+                    // Unreachable: only called when every slot is told.
+                    SlotState::Pending | SlotState::Issued { .. } => Vec::new(),
+                },
+                genotype: slot.genotype,
+            })
+            .collect();
+        self.completed_evaluations += told.len() as u64;
+        self.parents = if self.parents.is_empty() {
+            told
+        } else {
+            let mut merged = std::mem::take(&mut self.parents);
+            merged.extend(told);
+            let objectives: Vec<&[f64]> = merged.iter().map(|p| p.objectives.as_slice()).collect();
+            let keep = survivors(&objectives, self.config.population_size);
+            let mut merged: Vec<Option<Individual>> = merged.into_iter().map(Some).collect();
+            keep.into_iter().filter_map(|i| merged[i].take()).collect()
+        };
+        self.generation += 1;
+        self.pending = self.breed();
+    }
+
+    /// λ = μ children: tournament winners, recombined in consecutive pairs if SBX is on, mutated.
+    fn breed(&mut self) -> Vec<Slot> {
+        let mu = self.config.population_size;
+        let objectives: Vec<&[f64]> = self
+            .parents
+            .iter()
+            .map(|p| p.objectives.as_slice())
+            .collect();
+        let winners = select_parents(&objectives, mu, &mut self.rng);
+        let mut children: Vec<Vec<f64>> = winners
+            .iter()
+            .map(|&w| self.parents[w].genotype.clone())
+            .collect();
+        if let Some(sbx) = self.config.crossover {
+            for pair in children.chunks_exact_mut(2) {
+                let (a, b) = pair.split_at_mut(1);
+                sbx.cross(
+                    &mut a[0],
+                    &mut b[0],
+                    self.config.mutation.bounds,
+                    &mut self.rng,
+                );
+            }
+        }
+        for child in &mut children {
+            self.config.mutation.mutate(child, &mut self.rng);
+        }
+        children
+            .into_iter()
+            .map(|genotype| Slot {
+                genotype,
+                state: SlotState::Pending,
+            })
+            .collect()
+    }
+
+    /// Invariants a deserialised state must satisfy before the engine may use it.
+    fn check(&self) -> Result<(), StateError> {
+        self.config.validate()?;
+        let cfg = &self.config;
+        let bad = |what: String| Err(StateError::Inconsistent(what));
+        if self.pending.len() != cfg.population_size {
+            return bad(format!(
+                "pending generation has {} individuals, population size is {}",
+                self.pending.len(),
+                cfg.population_size
+            ));
+        }
+        let expected_parents = if self.generation == 0 {
+            0
+        } else {
+            cfg.population_size
+        };
+        if self.parents.len() != expected_parents {
+            return bad(format!(
+                "generation {} has {} parents, expected {expected_parents}",
+                self.generation,
+                self.parents.len()
+            ));
+        }
+        let genes_ok =
+            |g: &[f64]| g.len() == cfg.genotype_len && g.iter().all(|x| (0.0..=1.0).contains(x));
+        let objectives_ok =
+            |o: &[f64]| o.len() == cfg.objectives && o.iter().all(|v| v.is_finite());
+        for (i, p) in self.parents.iter().enumerate() {
+            if !genes_ok(&p.genotype) || !objectives_ok(&p.objectives) {
+                return bad(format!("parent {i} has a bad genotype or fitness"));
+            }
+        }
+        let mut ids = Vec::new();
+        for (i, slot) in self.pending.iter().enumerate() {
+            if !genes_ok(&slot.genotype) {
+                return bad(format!("pending individual {i} has a bad genotype"));
+            }
+            match &slot.state {
+                SlotState::Pending => {}
+                SlotState::Issued { id } => ids.push(*id),
+                SlotState::Told { id, objectives } => {
+                    if !objectives_ok(objectives) {
+                        return bad(format!("pending individual {i} has a bad fitness"));
+                    }
+                    ids.push(*id);
+                }
+            }
+        }
+        ids.sort_unstable();
+        if ids.windows(2).any(|w| w[0] == w[1]) {
+            return bad("an id is issued twice".into());
+        }
+        if ids.last().is_some_and(|&max| max >= self.next_id) {
+            return bad("an issued id is not below the next id".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::evolution::mutation::Bounds;
+    use crate::evolution::zdt::Zdt;
+
+    fn config() -> Nsga2Config {
+        Nsga2Config {
+            population_size: 12,
+            genotype_len: 6,
+            objectives: 2,
+            mutation: MutationConfig {
+                sigma: 0.2,
+                gene_probability: 0.5,
+                bounds: Bounds::Reflect,
+            },
+            crossover: Some(SbxConfig::default()),
+        }
+    }
+
+    /// ZDT1 on 6 genes, negated so both objectives are maximised.
+    fn fitness(genotype: &[f64]) -> Vec<f64> {
+        let [f1, f2] = Zdt::Zdt1.evaluate(genotype).unwrap();
+        vec![-f1, -f2]
+    }
+
+    fn bits(pop: &[Individual]) -> Vec<(Vec<u64>, Vec<u64>)> {
+        pop.iter()
+            .map(|p| {
+                (
+                    p.genotype.iter().map(|g| g.to_bits()).collect(),
+                    p.objectives.iter().map(|g| g.to_bits()).collect(),
+                )
+            })
+            .collect()
+    }
+
+    fn run_generation_in_order(engine: &mut Nsga2) {
+        for c in engine.ask() {
+            engine.tell(c.id, &fitness(&c.genotype)).unwrap();
+        }
+    }
+
+    #[test]
+    fn resumed_equals_uninterrupted() {
+        const GENERATIONS: u64 = 10;
+        let mut plain = Nsga2::new(config(), 2024).unwrap();
+        while plain.generation() < GENERATIONS {
+            run_generation_in_order(&mut plain);
+        }
+
+        let mut resumed = Nsga2::new(config(), 2024).unwrap();
+        while resumed.generation() < 4 {
+            run_generation_in_order(&mut resumed);
+        }
+        // Generation 4: tell some in reverse order, discard an issued and a told one, save
+        // mid-generation, restore, and finish in a different order.
+        let batch = resumed.ask();
+        assert_eq!(batch.len(), 12);
+        for c in batch[6..].iter().rev() {
+            resumed.tell(c.id, &fitness(&c.genotype)).unwrap();
+        }
+        resumed.discard(batch[0].id).unwrap();
+        resumed.discard(batch[7].id).unwrap();
+        assert_eq!(resumed.discarded(), 1);
+        assert_eq!(resumed.evaluations(), 4 * 12 + 5);
+        let json = resumed.to_json().unwrap();
+        drop(resumed);
+        let mut resumed = Nsga2::from_json(&json).unwrap();
+        assert_eq!(resumed.to_json().unwrap(), json, "JSON round trip is exact");
+        // Stale ids are refused; the discarded ones come back with their genotypes, new ids.
+        assert_eq!(
+            resumed.tell(batch[0].id, &[0.0, 0.0]),
+            Err(AskTellError::UnknownId(batch[0].id))
+        );
+        let again = resumed.ask();
+        assert_eq!(again.len(), 2);
+        assert_eq!(again[0].genotype, batch[0].genotype);
+        assert_eq!(again[1].genotype, batch[7].genotype);
+        assert!(again.iter().all(|c| c.id > batch[11].id));
+        assert!(resumed.ask().is_empty(), "nothing left to issue");
+        let mut outstanding = resumed.issued();
+        outstanding.reverse();
+        for c in outstanding {
+            resumed.tell(c.id, &fitness(&c.genotype)).unwrap();
+        }
+        assert_eq!(resumed.generation(), 5);
+        // Save again at a generation boundary, then run to the end.
+        let mut resumed = Nsga2::from_json(&resumed.to_json().unwrap()).unwrap();
+        while resumed.generation() < GENERATIONS {
+            run_generation_in_order(&mut resumed);
+        }
+
+        assert_eq!(bits(resumed.population()), bits(plain.population()));
+        assert_eq!(resumed.evaluations(), plain.evaluations());
+        // The RNG states match too: the next generation is identical.
+        let (a, b) = (plain.ask(), resumed.ask());
+        let genes = |cs: &[Candidate]| -> Vec<Vec<u64>> {
+            cs.iter()
+                .map(|c| c.genotype.iter().map(|g| g.to_bits()).collect())
+                .collect()
+        };
+        assert_eq!(genes(&a), genes(&b));
+    }
+
+    #[test]
+    fn telling_order_does_not_matter() {
+        let mut forward = Nsga2::new(config(), 5).unwrap();
+        let mut backward = Nsga2::new(config(), 5).unwrap();
+        for _ in 0..6 {
+            run_generation_in_order(&mut forward);
+            let mut batch = backward.ask();
+            batch.reverse();
+            for c in batch {
+                backward.tell(c.id, &fitness(&c.genotype)).unwrap();
+            }
+        }
+        assert_eq!(bits(forward.population()), bits(backward.population()));
+    }
+
+    #[test]
+    fn misuse_is_reported_and_harmless() {
+        let mut engine = Nsga2::new(config(), 1).unwrap();
+        let batch = engine.ask();
+        let before = engine.clone();
+        assert_eq!(
+            engine.tell(batch[0].id, &[1.0]),
+            Err(AskTellError::ObjectiveCount {
+                expected: 2,
+                got: 1
+            })
+        );
+        assert_eq!(
+            engine.tell(batch[0].id, &[1.0, f64::NAN]),
+            Err(AskTellError::NonFinite {
+                id: batch[0].id,
+                index: 1
+            })
+        );
+        assert_eq!(
+            engine.tell(999, &[1.0, 1.0]),
+            Err(AskTellError::UnknownId(999))
+        );
+        assert_eq!(engine.discard(999), Err(AskTellError::UnknownId(999)));
+        assert_eq!(engine, before);
+        engine.tell(batch[0].id, &[1.0, 1.0]).unwrap();
+        assert_eq!(
+            engine.tell(batch[0].id, &[1.0, 1.0]),
+            Err(AskTellError::AlreadyTold(batch[0].id))
+        );
+    }
+
+    #[test]
+    fn bad_configs_and_states_are_rejected() {
+        let mut cfg = config();
+        cfg.population_size = 1;
+        assert_eq!(Nsga2::new(cfg, 0), Err(ConfigError::PopulationSize(1)));
+        let mut cfg = config();
+        cfg.mutation.gene_probability = -1.0;
+        assert!(matches!(Nsga2::new(cfg, 0), Err(ConfigError::Mutation(_))));
+
+        assert!(matches!(Nsga2::from_json("{"), Err(StateError::Json(_))));
+        let engine = Nsga2::new(config(), 3).unwrap();
+        let mut value: serde_json::Value =
+            serde_json::from_str(&engine.to_json().unwrap()).unwrap();
+        value["pending"][0]["genotype"][0] = serde_json::json!(1.5);
+        assert!(matches!(
+            Nsga2::from_json(&value.to_string()),
+            Err(StateError::Inconsistent(_))
+        ));
+        let mut value: serde_json::Value =
+            serde_json::from_str(&engine.to_json().unwrap()).unwrap();
+        value["generation"] = serde_json::json!(3);
+        assert!(matches!(
+            Nsga2::from_json(&value.to_string()),
+            Err(StateError::Inconsistent(_))
+        ));
+    }
+
+    #[test]
+    fn elitism_never_loses_the_front() {
+        // Every parent the survival drops is dominated by, or crowded out among, the kept ones:
+        // the hypervolume of the parents never decreases from one generation to the next.
+        let mut engine = Nsga2::new(config(), 77).unwrap();
+        run_generation_in_order(&mut engine);
+        let hv = |e: &Nsga2| {
+            let pts: Vec<[f64; 2]> = e
+                .pareto_front()
+                .iter()
+                .map(|p| [-p.objectives[0], -p.objectives[1]])
+                .collect();
+            crate::evolution::hypervolume::hypervolume_2d_min(&pts, [1.1, 10.0]).unwrap()
+        };
+        let mut last = hv(&engine);
+        for _ in 0..30 {
+            run_generation_in_order(&mut engine);
+            let now = hv(&engine);
+            // Crowding may drop a front member only when the front overflows μ; with μ = 12 and
+            // these few generations the front stays below μ, so the front never shrinks in area.
+            if engine.pareto_front().len() < 12 {
+                assert!(now >= last - 1e-12, "{now} < {last}");
+            }
+            last = now;
+        }
+        assert!(last > 0.0);
+    }
+}
