@@ -675,8 +675,8 @@ mod tests {
 
     #[test]
     fn elitism_never_loses_the_front() {
-        // Every parent the survival drops is dominated by, or crowded out among, the kept ones:
-        // the hypervolume of the parents never decreases from one generation to the next.
+        // While the merged first front fits in μ it survives whole, so the parents' hypervolume
+        // cannot decrease from one generation to the next.
         let mut engine = Nsga2::new(config(), 77).unwrap();
         run_generation_in_order(&mut engine);
         let hv = |e: &Nsga2| {
@@ -688,16 +688,18 @@ mod tests {
             crate::evolution::hypervolume::hypervolume_2d_min(&pts, [1.1, 10.0]).unwrap()
         };
         let mut last = hv(&engine);
+        let mut checked = 0;
         for _ in 0..30 {
             run_generation_in_order(&mut engine);
             let now = hv(&engine);
-            // Crowding may drop a front member only when the front overflows μ; with μ = 12 and
-            // these few generations the front stays below μ, so the front never shrinks in area.
+            // A front of fewer than μ survivors means no front member was cut by crowding.
             if engine.pareto_front().len() < 12 {
                 assert!(now >= last - 1e-12, "{now} < {last}");
+                checked += 1;
             }
             last = now;
         }
+        assert!(checked >= 5, "only {checked} generations checked");
         assert!(last > 0.0);
     }
 }

@@ -132,9 +132,7 @@ mod tests {
 
     #[test]
     fn every_individual_enters_two_tournaments() {
-        // All mutually non-dominated with equal crowding is not guaranteed, so instead check that
-        // the single dominating point wins both its tournaments and nothing else is picked twice
-        // more than the pairing allows.
+        // A chain where each point dominates the previous ones.
         let pts: Vec<[f64; 2]> = (0..8).map(|i| [f64::from(i), f64::from(i)]).collect();
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let parents = select_parents(&pts, 8, &mut rng);
@@ -148,9 +146,8 @@ mod tests {
 
     #[test]
     fn survival_takes_whole_fronts_then_most_isolated() {
-        // Front 0: five points on a line; front 1: one point. Keep 4 of front 0's 5: the middle
-        // point (2,2) is the most crowded and is dropped... all interior distances are equal here,
-        // so the cut keeps the boundaries and the lower-index interior points.
+        // Front 0: five evenly spaced points on a line; front 1: one point. Keeping 4 of front 0's
+        // 5 keeps both ends (infinite) and, the interior distances being equal, the lower indices.
         let pts = [
             [0.0, 4.0],
             [1.0, 3.0],
