@@ -599,6 +599,54 @@ mod tests {
         assert_eq!(genes(&a), genes(&b));
     }
 
+    /// Drives `engine` to `generations` with a schedule drawn from `schedule_seed`: tells in a
+    /// shuffled order, discards some issued or told individuals, and saves/restores the state
+    /// through JSON at random points.
+    fn run_scheduled(mut engine: Nsga2, generations: u64, schedule_seed: u64) -> Nsga2 {
+        use crate::evolution::selection::shuffle;
+        let mut rng = ChaCha8Rng::seed_from_u64(schedule_seed);
+        while engine.generation() < generations {
+            engine.ask();
+            let mut out = engine.issued();
+            shuffle(&mut out, &mut rng);
+            let mut told = Vec::new();
+            for c in out {
+                if rng.random_bool(0.1) {
+                    engine.discard(c.id).unwrap();
+                } else if rng.random_bool(0.1) && !told.is_empty() {
+                    let id = told.remove(0);
+                    engine.discard(id).unwrap();
+                    engine.tell(c.id, &fitness(&c.genotype)).unwrap();
+                    told.push(c.id);
+                } else {
+                    let outcome = engine.tell(c.id, &fitness(&c.genotype)).unwrap();
+                    if outcome != TellOutcome::Recorded {
+                        break;
+                    }
+                    told.push(c.id);
+                }
+                if rng.random_bool(0.2) {
+                    engine = Nsga2::from_json(&engine.to_json().unwrap()).unwrap();
+                }
+            }
+        }
+        engine
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+        #[test]
+        fn any_schedule_gives_the_uninterrupted_run(seed in 0u64..1000, schedule in proptest::prelude::any::<u64>()) {
+            let mut plain = Nsga2::new(config(), seed).unwrap();
+            while plain.generation() < 6 {
+                run_generation_in_order(&mut plain);
+            }
+            let scheduled = run_scheduled(Nsga2::new(config(), seed).unwrap(), 6, schedule);
+            proptest::prop_assert_eq!(bits(scheduled.population()), bits(plain.population()));
+            proptest::prop_assert_eq!(scheduled.evaluations(), plain.evaluations());
+        }
+    }
+
     #[test]
     fn telling_order_does_not_matter() {
         let mut forward = Nsga2::new(config(), 5).unwrap();

@@ -397,6 +397,32 @@ mod tests {
         assert!(f.stability > -0.1);
     }
 
+    proptest::proptest! {
+        #[test]
+        fn unwrapping_undoes_wrapping(
+            start in -10.0f64..10.0,
+            steps in proptest::collection::vec(-3.0f64..3.0, 1..100),
+        ) {
+            // A path with steps below π, wrapped into (−π, π] as an AHRS reports it.
+            let mut path = vec![start];
+            for s in &steps {
+                let last = path[path.len() - 1];
+                path.push(last + s);
+            }
+            let wrapped = path.iter().map(|a| PI - (PI - a).rem_euclid(2.0 * PI));
+            let unwrapped = unwrap_angles(wrapped);
+            // Equal up to one constant multiple of 2π.
+            let offset = unwrapped[0] - path[0];
+            proptest::prop_assert!((offset / (2.0 * PI) - (offset / (2.0 * PI)).round()).abs() < 1e-9);
+            for (u, p) in unwrapped.iter().zip(&path) {
+                proptest::prop_assert!((u - p - offset).abs() < 1e-9, "{} vs {}", u, p);
+            }
+            proptest::prop_assert!(
+                (population_std(&unwrapped) - population_std(&path)).abs() < 1e-9
+            );
+        }
+    }
+
     #[test]
     fn a_fall_scores_the_floor() {
         let eval = Evaluation {

@@ -144,6 +144,45 @@ mod tests {
         assert!(!parents.contains(&0));
     }
 
+    proptest::proptest! {
+        #[test]
+        fn survivors_respect_fronts_and_crowding(
+            pts in proptest::collection::vec([0i32..8, 0i32..8], 1..60),
+            mu_frac in 0.0f64..1.0,
+        ) {
+            let points: Vec<[f64; 2]> =
+                pts.iter().map(|p| [f64::from(p[0]), f64::from(p[1])]).collect();
+            let mu = ((points.len() as f64 * mu_frac) as usize).max(1);
+            let kept = survivors(&points, mu);
+            proptest::prop_assert_eq!(kept.len(), mu);
+            let mut sorted = kept.clone();
+            sorted.sort_unstable();
+            sorted.dedup();
+            proptest::prop_assert_eq!(sorted.len(), mu, "no duplicates");
+            // Fronts before the cut are kept whole, fronts after it not at all; within the cut
+            // front nobody dropped is less crowded than somebody kept.
+            let fronts = sort_fronts(&points);
+            let mut seen = 0;
+            for front in &fronts {
+                let inside = front.iter().filter(|i| kept.contains(i)).count();
+                if seen + front.len() <= mu {
+                    proptest::prop_assert_eq!(inside, front.len());
+                } else if seen >= mu {
+                    proptest::prop_assert_eq!(inside, 0);
+                } else {
+                    proptest::prop_assert_eq!(inside, mu - seen);
+                    let d = crowding_distances(&points, front);
+                    let kept_min = front.iter().zip(&d).filter(|(i, _)| kept.contains(i))
+                        .map(|(_, &x)| x).fold(f64::INFINITY, f64::min);
+                    let dropped_max = front.iter().zip(&d).filter(|(i, _)| !kept.contains(i))
+                        .map(|(_, &x)| x).fold(f64::NEG_INFINITY, f64::max);
+                    proptest::prop_assert!(kept_min >= dropped_max);
+                }
+                seen += front.len();
+            }
+        }
+    }
+
     #[test]
     fn survival_takes_whole_fronts_then_most_isolated() {
         // Front 0: five evenly spaced points on a line; front 1: one point. Keeping 4 of front 0's
