@@ -73,6 +73,16 @@ pub enum MutationError {
 }
 
 impl MutationConfig {
+    /// The operator the paper's runs actually applied: every gene, σ = 1/36 (Sferes2's squaring
+    /// of the stated 1/6), with the given bound handling (stock Sferes2 clamps; DyRET's reflects).
+    pub fn sferes2_effective(bounds: Bounds) -> Self {
+        Self {
+            sigma: SFERES2_EFFECTIVE_SIGMA,
+            gene_probability: 1.0,
+            bounds,
+        }
+    }
+
     /// Checks the parameters.
     pub fn validate(&self) -> Result<(), MutationError> {
         if !(self.sigma.is_finite() && self.sigma >= 0.0) {
@@ -113,12 +123,10 @@ mod tests {
     #[test]
     fn step_statistics_match_sigma() {
         // Genes at 0.5 with σ = 0.05: a bound is 10 σ away, so steps are pure Gaussian.
+        let sferes2 = MutationConfig::sferes2_effective(Bounds::Clamp);
+        assert_eq!(sferes2.sigma, PAPER_SIGMA * PAPER_SIGMA);
         for sigma in [0.05, SFERES2_EFFECTIVE_SIGMA] {
-            let cfg = MutationConfig {
-                sigma,
-                gene_probability: 1.0,
-                bounds: Bounds::Clamp,
-            };
+            let cfg = MutationConfig { sigma, ..sferes2 };
             let mut rng = ChaCha8Rng::seed_from_u64(42);
             let mut genes = vec![0.5; 200_000];
             cfg.mutate(&mut genes, &mut rng);
