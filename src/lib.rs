@@ -2,4 +2,6 @@
 //!
 //! See the README for the layout; each module holds one layer of the stack.
 #![forbid(unsafe_code)]
+
+pub mod evolution;
 pub mod transport;
