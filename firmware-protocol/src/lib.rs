@@ -5,3 +5,6 @@
 #![no_std]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
+
+pub mod control_table;
+pub mod dynamixel;
