@@ -15,6 +15,9 @@ struct Cli {
 enum Command {
     /// Print what this build of dyret contains.
     Version,
+    /// Decode captured bus bytes (hex or raw, on stdin) into JSON lines: one per packet, one per
+    /// dropped span.
+    Decode(cli::decode::DecodeArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -24,5 +27,6 @@ fn main() -> anyhow::Result<()> {
             println!("dyret {}", env!("CARGO_PKG_VERSION"));
             Ok(())
         }
+        Command::Decode(args) => cli::decode::run(&args),
     }
 }
