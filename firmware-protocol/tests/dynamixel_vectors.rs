@@ -468,3 +468,43 @@ fn encoder_errors_are_typed() {
         Err(EncodeError::ParamsTooLong)
     );
 }
+
+#[test]
+fn actuator_board_spec_examples() {
+    use dyret_firmware_protocol::control_table::actuator_board as board;
+    let id = board::DEFAULT_ID;
+    let ok = hex("FF FF FD 00 14 04 00 55 00 BA 8A");
+    assert_eq!(
+        encoded(|b| encode_ping(b, id)),
+        hex("FF FF FD 00 14 03 00 01 1F 4A")
+    );
+    let mut ping_reply = board::MODEL_NUMBER.to_le_bytes().to_vec();
+    ping_reply.push(1);
+    assert_eq!(
+        encoded(|b| encode_status(b, id, StatusError::OK, &ping_reply)),
+        hex("FF FF FD 00 14 07 00 55 00 44 59 01 E2 46")
+    );
+    let goal = board::Channel::FlFemur.address(board::GOAL_LENGTH, 2);
+    assert_eq!(
+        encoded(|b| encode_write(b, id, goal, &2500i16.to_le_bytes())),
+        hex("FF FF FD 00 14 07 00 03 50 00 C4 09 03 D5")
+    );
+    assert_eq!(encoded(|b| encode_status(b, id, StatusError::OK, &[])), ok);
+    assert_eq!(
+        encoded(|b| encode_write(b, id, board::HOMING_COMMAND, &[0xFF])),
+        hex("FF FF FD 00 14 06 00 03 4B 00 FF 10 F0")
+    );
+    assert_eq!(
+        encoded(|b| encode_read(b, id, board::STATE_BLOCK_ADDRESS, board::STATE_BLOCK_LEN)),
+        hex("FF FF FD 00 14 07 00 02 80 00 2F 00 65 EF")
+    );
+    assert_eq!(
+        encoded(|b| encode_write(b, id, board::MIN_LENGTH_LIMIT, &[0, 0])),
+        hex("FF FF FD 00 14 07 00 03 10 00 00 00 24 CD")
+    );
+    let access = StatusError::new(false, ErrorNumber::AccessError);
+    assert_eq!(
+        encoded(|b| encode_status(b, id, access, &[])),
+        hex("FF FF FD 00 14 04 00 55 07 AB 0A")
+    );
+}
