@@ -363,3 +363,55 @@ fn stuffed_present_current_minus_one_followed_by_fd() {
     let (seen, _) = decode_chunked(&buf[..n], &[2]);
     assert_eq!(seen.packets[0].payload[1..], data);
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+
+    /// Fast replies: random blocks encode, decode from the stream, and split back into the same blocks.
+    #[test]
+    fn fast_reply_round_trip(blocks in prop::collection::vec((0u8..=252, any::<u8>(), data(12)), 1..6)) {
+        let lengths: Vec<u16> = blocks.iter().map(|b| b.2.len() as u16).collect();
+        let views: Vec<FastBlock<'_>> = blocks
+            .iter()
+            .map(|(id, err, d)| FastBlock { error: StatusError::from_byte(*err), id: *id, data: d })
+            .collect();
+        let mut buf = vec![0u8; 256];
+        let n = encode_fast_reply(&mut buf, &views).unwrap();
+        let mut d = StreamDecoder::<CAP>::new();
+        d.push(&buf[..n]);
+        let Some(Event::Packet { packet, .. }) = d.next_event() else { panic!("no packet") };
+        let got: Vec<FastBlock<'_>> = packet.fast_bulk_read_blocks(&lengths).unwrap().map(Result::unwrap).collect();
+        prop_assert_eq!(&got, &views);
+        if lengths.iter().all(|&l| l == lengths[0]) {
+            let same: Vec<_> = packet.fast_sync_read_blocks(lengths[0], lengths.len()).unwrap().map(Result::unwrap).collect();
+            prop_assert_eq!(&same, &views);
+        }
+    }
+
+    /// Sync Write and Bulk Write entries survive encode → decode, stuffing included.
+    #[test]
+    fn sync_and_bulk_write_round_trip(address in any::<u16>(), len in 0usize..6,
+                                      ids in prop::collection::vec(0u8..=252, 1..5),
+                                      fill in data(30)) {
+        let datas: Vec<Vec<u8>> = ids.iter().enumerate()
+            .map(|(i, _)| (0..len).map(|j| fill.get(i * len + j).copied().unwrap_or(0xFF)).collect())
+            .collect();
+        let entries: Vec<(u8, &[u8])> = ids.iter().zip(&datas).map(|(&id, d)| (id, d.as_slice())).collect();
+        let mut buf = vec![0u8; 256];
+        let n = encode_sync_write(&mut buf, address, len as u16, &entries).unwrap();
+        let mut d = StreamDecoder::<CAP>::new();
+        d.push(&buf[..n]);
+        let Some(Event::Packet { packet, .. }) = d.next_event() else { panic!("no packet") };
+        let Ok(InstructionParams::SyncWrite(got)) = packet.instruction_params() else { panic!("not sync write") };
+        prop_assert_eq!((got.address, got.length), (address, len as u16));
+        prop_assert_eq!(got.collect::<Vec<_>>(), entries.clone());
+
+        let bulk: Vec<BulkWriteEntry<'_>> = entries.iter().map(|&(id, data)| BulkWriteEntry { id, address, data }).collect();
+        let n = encode_bulk_write(&mut buf, &bulk).unwrap();
+        let mut d = StreamDecoder::<CAP>::new();
+        d.push(&buf[..n]);
+        let Some(Event::Packet { packet, .. }) = d.next_event() else { panic!("no packet") };
+        let Ok(InstructionParams::BulkWrite(got)) = packet.instruction_params() else { panic!("not bulk write") };
+        prop_assert_eq!(got.collect::<Vec<_>>(), bulk);
+    }
+}

@@ -989,10 +989,10 @@ mod tests {
 
     #[test]
     fn state_block_is_contiguous_and_covers_every_channel() {
-        let block: heapless_free::Vec = TABLE
+        let block: contiguity::Span = TABLE
             .iter()
             .filter(|f| f.address >= STATE_BLOCK_ADDRESS)
-            .fold(heapless_free::Vec::default(), |acc, f| acc.with(f));
+            .fold(contiguity::Span::default(), |acc, f| acc.with(f));
         assert_eq!(block.first, STATE_BLOCK_ADDRESS);
         assert_eq!(block.end, STATE_BLOCK_ADDRESS + STATE_BLOCK_LEN);
         assert_eq!(block.bytes, STATE_BLOCK_LEN);
@@ -1005,15 +1005,15 @@ mod tests {
     }
 
     /// Tiny fold state to check contiguity without alloc.
-    mod heapless_free {
+    mod contiguity {
         use super::super::super::Field;
         #[derive(Default)]
-        pub struct Vec {
+        pub struct Span {
             pub first: u16,
             pub end: u16,
             pub bytes: u16,
         }
-        impl Vec {
+        impl Span {
             pub fn with(self, f: &Field) -> Self {
                 if self.bytes == 0 {
                     return Self {
