@@ -3,5 +3,6 @@
 //! See the README for the layout; each module holds one layer of the stack.
 #![forbid(unsafe_code)]
 
+pub mod decode;
 pub mod evolution;
 pub mod transport;
