@@ -5,3 +5,4 @@
 #![no_std]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
+pub mod xbus;
