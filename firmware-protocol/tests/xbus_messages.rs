@@ -65,12 +65,21 @@ fn every_typed_message_round_trips() {
 
 #[test]
 fn shared_mids_are_told_apart_by_payload() {
-    assert_eq!(round_trip(Message::ReqBaudrate), vec![0xFA, 0xFF, 0x18, 0x00, 0xE9]);
+    assert_eq!(
+        round_trip(Message::ReqBaudrate),
+        vec![0xFA, 0xFF, 0x18, 0x00, 0xE9]
+    );
     let set = round_trip(Message::SetBaudrate(BaudRate::B460800));
     assert_eq!(set, vec![0xFA, 0xFF, 0x18, 0x01, 0x00, 0xE8]);
-    assert_eq!(Message::SetBaudrate(BaudRate::B460800).name(), "set_baudrate");
+    assert_eq!(
+        Message::SetBaudrate(BaudRate::B460800).name(),
+        "set_baudrate"
+    );
     assert_eq!(Message::ReqBaudrate.name(), "req_baudrate");
-    assert_eq!(Message::MtData2(MtData2::parse(&[]).unwrap()).name(), "mtdata2");
+    assert_eq!(
+        Message::MtData2(MtData2::parse(&[]).unwrap()).name(),
+        "mtdata2"
+    );
 }
 
 #[test]
@@ -83,7 +92,10 @@ fn unknown_codes_are_preserved() {
     assert_eq!(ErrorCode::from_code(0x99), ErrorCode::Unknown(0x99));
     assert_eq!(ErrorCode::Unknown(0x99).code(), 0x99);
     assert_eq!(BaudRate::from_code(0x55), BaudRate::Unknown(0x55));
-    assert_eq!(ResetOrientationCode::from_code(9), ResetOrientationCode::Unknown(9));
+    assert_eq!(
+        ResetOrientationCode::from_code(9),
+        ResetOrientationCode::Unknown(9)
+    );
 }
 
 #[test]

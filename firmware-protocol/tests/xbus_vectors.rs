@@ -135,7 +135,11 @@ fn vector_b_both_directions() {
     let Item::Quaternion(q) = items[2] else {
         panic!("{:?}", items[2])
     };
-    for (v, r) in q.values.iter().zip([0.944556, -0.323088, 0.013747, -0.056913]) {
+    for (v, r) in q
+        .values
+        .iter()
+        .zip([0.944556, -0.323088, 0.013747, -0.056913])
+    {
         assert_printed(*v, r, 6);
     }
     assert_eq!(items[3], Item::StatusWord(0x0040_0003));
@@ -198,7 +202,10 @@ fn fp16_32_example_both_directions() {
     let item = Item::AltitudeEllipsoid(Floats::new([v], Precision::Fp1632, CoordinateFrame::Enu));
     let mut buf = [0u8; 16];
     let n = item.encode(&mut buf).unwrap();
-    assert_eq!(&buf[..n], &[0x50, 0x22, 0x06, 0xC3, 0x6A, 0x0B, 0x00, 0xFF, 0xFF]);
+    assert_eq!(
+        &buf[..n],
+        &[0x50, 0x22, 0x06, 0xC3, 0x6A, 0x0B, 0x00, 0xFF, 0xFF]
+    );
 }
 
 #[test]
