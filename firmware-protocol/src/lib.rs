@@ -8,3 +8,4 @@
 
 pub mod control_table;
 pub mod dynamixel;
+pub mod xbus;
