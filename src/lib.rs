@@ -2,3 +2,5 @@
 //!
 //! See the README for the layout; each module holds one layer of the stack.
 #![forbid(unsafe_code)]
+
+pub mod gait;

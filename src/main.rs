@@ -15,6 +15,8 @@ struct Cli {
 enum Command {
     /// Print what this build of dyret contains.
     Version,
+    /// Inspect the gait controller: phenotypes, parameter ranges, side-view drawings.
+    Gait(cli::gait::GaitArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -24,5 +26,6 @@ fn main() -> anyhow::Result<()> {
             println!("dyret {}", env!("CARGO_PKG_VERSION"));
             Ok(())
         }
+        Command::Gait(args) => cli::gait::run(args),
     }
 }

@@ -1,1 +1,3 @@
 //! One module per `dyret` subcommand: argument structs (clap) and the glue that runs them.
+
+pub mod gait;
