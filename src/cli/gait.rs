@@ -9,6 +9,7 @@ use dyret::gait::params::{ALL_GENES, GAIT_GENES};
 use dyret::gait::{svg, Complexity, Gait, Genotype, LegExtensions};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
 
 /// `dyret gait …`
 #[derive(Args, Debug)]
@@ -109,25 +110,38 @@ fn run_show(args: ShowArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// One line of `--json` output; field order is the documented output order.
+#[derive(Serialize)]
+struct JsonPhenotype<'a> {
+    complexity: f64,
+    genotype: &'a [f64],
+    parameters: Vec<JsonParameter>,
+}
+
+#[derive(Serialize)]
+struct JsonParameter {
+    name: &'static str,
+    value: f64,
+    min: f64,
+    max: f64,
+}
+
 fn json_line(gait: &Gait, genes: &[f64]) -> anyhow::Result<String> {
-    let parameters: Vec<serde_json::Value> = gait
-        .params()
-        .iter()
-        .map(|p| {
-            serde_json::json!({
-                "name": p.spec.name,
-                "value": p.value,
-                "min": p.lo,
-                "max": p.hi,
+    let line = JsonPhenotype {
+        complexity: gait.params().complexity.value(),
+        genotype: genes,
+        parameters: gait
+            .params()
+            .iter()
+            .map(|p| JsonParameter {
+                name: p.spec.name,
+                value: p.value,
+                min: p.lo,
+                max: p.hi,
             })
-        })
-        .collect();
-    let object = serde_json::json!({
-        "complexity": gait.params().complexity.value(),
-        "genotype": genes,
-        "parameters": parameters,
-    });
-    Ok(serde_json::to_string(&object)?)
+            .collect(),
+    };
+    Ok(serde_json::to_string(&line)?)
 }
 
 fn print_text(gait: &Gait, genes: &[f64]) {
