@@ -437,14 +437,16 @@ mod tests {
     /// checked independently of the builder's 512-sample check) has no two non-adjacent segments that
     /// cross, and strictly between its end points it stays above the ground (z > 0), so it can neither
     /// cross nor touch the stance line. Returns how many of `cases` random genotypes fail.
-    fn count_self_intersecting(c: f64, cases: usize, seed: u64) -> usize {
+    fn count_self_intersecting(c: f64, cases: usize, seed: u64) -> Failures {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let n = 4000;
-        let mut failures = 0;
+        let mut failures = Failures::default();
         for case in 0..cases {
             let t = random_trajectory(&mut rng, c);
             let pts = side_view(&t, n);
-            let mut ok = pts[1..n].iter().all(|q| q[1] > 0.0);
+            let lowest = pts[1..n].iter().map(|q| q[1]).fold(f64::INFINITY, f64::min);
+            let mut ok = lowest > 0.0;
+            let mut crossing = false;
             // Bucket segments by y to keep the pairwise check cheap.
             let bucket = |y: f64| (((y + 200.0) / 10.0).floor().clamp(0.0, 39.0)) as usize;
             let mut buckets: Vec<Vec<usize>> = vec![Vec::new(); 40];
@@ -459,6 +461,7 @@ mod tests {
                     for &s2 in &b[i + 1..] {
                         if s2 > s1 + 1 && crosses(pts[s1], pts[s1 + 1], pts[s2], pts[s2 + 1]) {
                             ok = false;
+                            crossing = true;
                             break 'outer;
                         }
                     }
@@ -472,28 +475,42 @@ mod tests {
                     t.control_points()
                 );
             }
-            failures += !ok as usize;
+            if !ok {
+                failures.total += 1;
+                failures.crossing += crossing as usize;
+                failures.deepest_mm = failures.deepest_mm.min(lowest);
+            }
         }
         failures
     }
 
+    #[derive(Debug, Default)]
+    struct Failures {
+        /// Trajectories that are not simple.
+        total: usize,
+        /// Of those, how many cross themselves in the air (the rest only dip to or below the ground).
+        crossing: usize,
+        /// Lowest swing z among the failures, mm (0 when there are none).
+        deepest_mm: f64,
+    }
+
     #[test]
     fn no_self_intersection_over_10000_random_genotypes_at_c1() {
-        let failures = count_self_intersecting(1.0, 10_000, 2024);
+        let f = count_self_intersecting(1.0, 10_000, 2024);
         // The paper's rule alone (shortest order) intersects in about 4 % of these; choosing the shortest
         // simple order leaves the few genotypes for which none of the 6 orders is simple.
-        println!("c = 1: {failures} of 10000 random genotypes have no simple air order");
-        assert!(failures <= 100, "{failures}");
+        println!("c = 1: {f:?} of 10000 random genotypes have no simple air order");
+        assert!(f.total <= 100, "{f:?}");
     }
 
     #[test]
     fn no_self_intersection_at_low_complexity() {
         for (c, seed) in [(0.0, 1), (0.25, 2)] {
-            assert_eq!(count_self_intersecting(c, 3000, seed), 0, "c = {c}");
+            assert_eq!(count_self_intersecting(c, 3000, seed).total, 0, "c = {c}");
         }
         let half = count_self_intersecting(0.5, 3000, 3);
-        println!("c = 0.5: {half} of 3000");
-        assert!(half <= 6, "{half}");
+        println!("c = 0.5: {half:?} of 3000");
+        assert!(half.total <= 6, "{half:?}");
     }
 
     #[test]
