@@ -18,6 +18,8 @@ enum Command {
     /// Decode captured bus bytes (hex or raw, on stdin) into JSON lines: one per packet, one per
     /// dropped span.
     Decode(cli::decode::DecodeArgs),
+    /// Inspect the gait controller: phenotypes, parameter ranges, side-view drawings.
+    Gait(cli::gait::GaitArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -28,5 +30,6 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Command::Decode(args) => cli::decode::run(&args),
+        Command::Gait(args) => cli::gait::run(args),
     }
 }
