@@ -82,6 +82,20 @@ impl LoopSpline {
         self
     }
 
+    /// The same spline with every tangent scaled by `k` (clamped to [0, 1]). At `k = 0` each segment
+    /// is the straight chord between its points, so the loop is the control polygon.
+    pub fn with_tangent_scale(mut self, k: f64) -> LoopSpline {
+        let k = if k.is_finite() {
+            k.clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        for v in &mut self.velocity {
+            *v = scale(*v, k);
+        }
+        self
+    }
+
     /// The control points in loop order.
     pub fn points(&self) -> &[Vec3; POINTS] {
         &self.points

@@ -6,7 +6,12 @@
 //!
 //! The loop's control points are `[front ground, back ground, air a, air b, air c]`: the ground points are
 //! sorted so the foot moves backward on the ground, and `(a, b, c)` is the order of the three air points
-//! (of the 6) giving the shortest swing. A leg's cycle phase `p ∈ [0, 1)` runs the stance first,
+//! (of the 6) giving the shortest swing — among those whose side view is simple. When none of the 6
+//! is (about 1 genotype in 200 at c = 1: the paper's claim that the shortest order never
+//! self-intersects does not hold), the order with the shortest side-view control polygon is used
+//! with its tangents flattened step by step until the swing is simple; at tangent scale 0 the swing
+//! is that polygon, which cannot cross itself (a crossing could be undone by reversing the points
+//! between the two segments, giving a strictly shorter polygon). A leg's cycle phase `p ∈ [0, 1)` runs the stance first,
 //! `p ∈ [0, 1 − lift)`, front → back in a straight line at constant speed, then the swing,
 //! `p ∈ [1 − lift, 1)`, back → air points → front along the spline at constant arc-length speed.
 
@@ -34,7 +39,23 @@ pub struct Trajectory {
     swing: ArcLengthChain,
     air_order: [usize; 3],
     simple: bool,
+    tangent_scale: f64,
     lift_duration: f64,
+}
+
+/// Tangent scales tried, in order, for the fallback order (see the module docs); the last is 0.
+const FALLBACK_TANGENT_SCALES: [f64; 5] = [1.0, 0.75, 0.5, 0.25, 0.0];
+
+/// Length of the side view (y, z) of the control polygon back → a → b → c → front.
+fn side_polygon_length_mm(points: [Vec3; 5]) -> f64 {
+    let side = |p: Vec3| [p[1], p[2]];
+    let seq = [points[1], points[2], points[3], points[4], points[0]];
+    seq.windows(2)
+        .map(|w| {
+            let (a, b) = (side(w[0]), side(w[1]));
+            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+        })
+        .sum()
 }
 
 /// Where the foot is at one phase.
@@ -73,31 +94,44 @@ impl Trajectory {
         ranked.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         // The shortest order whose side view is simple with a margin; else the shortest with no
         // crossing found; else the shortest overall.
-        let build = |i: usize| {
+        let build = |i: usize, k: f64| {
             ArcLengthChain::new(
-                LoopSpline::new(loop_points(AIR_ORDERS[i])),
+                LoopSpline::new(loop_points(AIR_ORDERS[i])).with_tangent_scale(k),
                 SWING_FIRST_SEGMENT,
                 SWING_SEGMENTS,
             )
         };
-        let mut chosen = (ranked[0].1, build(ranked[0].1), false);
-        let mut fallback = None;
+        // The shortest order whose side view is simple with a margin.
+        let mut chosen = None;
         for &(_, i) in &ranked {
-            let chain = build(i);
-            match simplicity(&chain) {
-                Simplicity::Clear => {
-                    chosen = (i, chain, true);
-                    fallback = None;
-                    break;
-                }
-                Simplicity::NoCrossing if fallback.is_none() => fallback = Some((i, chain)),
-                _ => {}
+            let chain = build(i, 1.0);
+            if simplicity(&chain) == Simplicity::Clear {
+                chosen = Some((i, chain, true, 1.0));
+                break;
             }
         }
-        if let Some((i, chain)) = fallback {
-            chosen = (i, chain, false);
-        }
-        let chosen = (AIR_ORDERS[chosen.0], chosen.1, chosen.2);
+        // Else the shortest side-view polygon, its tangents flattened until the swing is simple.
+        let (order, swing, simple, tangent_scale) = chosen.unwrap_or_else(|| {
+            let poly = (0..AIR_ORDERS.len())
+                .min_by(|&a, &b| {
+                    side_polygon_length_mm(loop_points(AIR_ORDERS[a]))
+                        .total_cmp(&side_polygon_length_mm(loop_points(AIR_ORDERS[b])))
+                })
+                .unwrap_or(0);
+            let mut last = (poly, build(poly, 0.0), false, 0.0);
+            for k in FALLBACK_TANGENT_SCALES {
+                let chain = build(poly, k);
+                match simplicity(&chain) {
+                    Simplicity::Clear => return (poly, chain, true, k),
+                    // At k = 0 the polygon has no crossing by construction; only a near touch
+                    // closer than the clearance can remain, which is not a self-intersection.
+                    s if k == 0.0 => last = (poly, chain, s != Simplicity::Crossing, k),
+                    _ => {}
+                }
+            }
+            last
+        });
+        let chosen = (AIR_ORDERS[order], swing, simple);
         let lift = if lift_duration.is_finite() {
             lift_duration.clamp(0.01, 0.99)
         } else {
@@ -109,6 +143,7 @@ impl Trajectory {
             swing: chosen.1,
             air_order: chosen.0,
             simple: chosen.2,
+            tangent_scale,
             lift_duration: lift,
         }
     }
@@ -118,10 +153,14 @@ impl Trajectory {
         self.air_order
     }
 
-    /// True when the swing's side view is simple (see [`side_view_is_simple`]); false only when none
-    /// of the 6 air orders gives a simple swing (then the shortest is used).
+    /// True when the swing's side view has no self-intersection (see [`side_view_is_simple`]).
     pub fn is_simple(&self) -> bool {
         self.simple
+    }
+
+    /// The factor on the Catmull–Rom tangents: 1 normally, less only in the fallback (module docs).
+    pub fn tangent_scale(&self) -> f64 {
+        self.tangent_scale
     }
 
     /// The loop's control points: front ground, back ground, then the air points in visiting order.
@@ -468,6 +507,7 @@ mod tests {
                 }
             }
             // The builder's flag agrees with the independent check whenever it claims simplicity.
+            assert!(t.is_simple(), "case {case}: no simple swing found");
             if t.is_simple() {
                 assert!(
                     ok,
@@ -497,20 +537,16 @@ mod tests {
     #[test]
     fn no_self_intersection_over_10000_random_genotypes_at_c1() {
         let f = count_self_intersecting(1.0, 10_000, 2024);
-        // The paper's rule alone (shortest order) intersects in about 4 % of these; choosing the shortest
-        // simple order leaves the few genotypes for which none of the 6 orders is simple.
-        println!("c = 1: {f:?} of 10000 random genotypes have no simple air order");
-        assert!(f.total <= 100, "{f:?}");
+        // The paper's rule alone (shortest order) intersects in about 4 % of these; the shortest
+        // simple order plus the flattened-polygon fallback leaves none.
+        assert_eq!(f.total, 0, "{f:?}");
     }
 
     #[test]
     fn no_self_intersection_at_low_complexity() {
-        for (c, seed) in [(0.0, 1), (0.25, 2)] {
+        for (c, seed) in [(0.0, 1), (0.25, 2), (0.5, 3)] {
             assert_eq!(count_self_intersecting(c, 3000, seed).total, 0, "c = {c}");
         }
-        let half = count_self_intersecting(0.5, 3000, 3);
-        println!("c = 0.5: {half:?} of 3000");
-        assert!(half.total <= 6, "{half:?}");
     }
 
     #[test]
