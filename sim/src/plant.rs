@@ -197,14 +197,14 @@ struct SimpleJoint {
 }
 
 #[derive(Debug, Clone, Copy, Default)]
-struct SimpleActuator {
-    goal_mm: Option<f64>,
-    homing: bool,
-    state: ActuatorState,
+pub(crate) struct SimpleActuator {
+    pub(crate) goal_mm: Option<f64>,
+    pub(crate) homing: bool,
+    pub(crate) state: ActuatorState,
     /// Injected fault: the rod does not move whatever the motor does.
-    jammed: bool,
+    pub(crate) jammed: bool,
     /// Seconds spent at full drive without moving (the board's stuck rule watches this).
-    stalled_s: f64,
+    pub(crate) stalled_s: f64,
 }
 
 /// A kinematic plant: each servo moves towards its goal at its profile velocity (capped at the
@@ -284,7 +284,7 @@ impl SimplePlant {
         st.input_voltage_v = v;
     }
 
-    fn step_actuator(a: &mut SimpleActuator, channel: usize, dt_s: f64) {
+    pub(crate) fn step_actuator(a: &mut SimpleActuator, channel: usize, dt_s: f64) {
         let travel = actuator_travel_mm(channel);
         let target = if a.homing {
             Some(-1.0) // drive past zero until the switch trips

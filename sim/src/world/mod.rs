@@ -1,0 +1,1149 @@
+//! The physical DyRET: a rapier3d multibody that implements [`Plant`].
+//!
+//! - **Model.** Built from a [`RobotDescription`] (`calibration/dyret-robot.json`): the trunk
+//!   (chassis, electronics, IMU and the four coxa servos) is the free-floating root of one
+//!   multibody (reduced coordinates); each leg adds three revolute links — coxa, femur, tibia —
+//!   with the lumped masses of `dyret-model.md` §2. A multibody rather than impulse joints: the
+//!   joints are exact (no drift or joint softness between a 1.2 kg trunk and 34 g coxa brackets),
+//!   the joint angle and velocity are the generalized coordinates the servos measure, and joint
+//!   damping/friction are per-DoF and implicit.
+//! - **Servos.** See [`servo`]: profile, PID to PWM, a DC-motor speed–torque curve, current and
+//!   heat. The motor torque is applied directly as a pair of equal and opposite torques on the two
+//!   bodies of the joint (exactly a generalized joint torque in reduced coordinates), so the
+//!   stiffness is in N·m/rad whatever the link inertia.
+//! - **Leg lengths.** The extensions are not degrees of freedom: when an actuator moves, the knee
+//!   joint's anchor in the femur body, the foot's offset in the tibia body, both bodies' mass
+//!   properties and the link capsules are moved. At [`ACTUATOR_SPEED_MM_S`] the change is
+//!   quasi-static.
+//! - **Contacts.** Foot spheres (μ = `contact.foot_friction`, 1.5 as the model's foot sphere),
+//!   link capsules and the trunk box (μ = `contact.link_friction`) against a ground half-space;
+//!   friction combines by multiplication with the ground's 1.0, so the robot's value is the
+//!   contact's. No self-collision (the model has `self_collide`, but DyRET's gaits never cross
+//!   legs and it costs solver time).
+//! - **Time.** A fixed step ([`WorldConfig::dt_s`], 2 ms by default: five steps per 100 Hz control
+//!   tick; stable for the stiffest servo gains in the control table's range, see the tests),
+//!   accumulated from whatever durations [`Plant::step`] is given. Deterministic: the same
+//!   description, configuration and command sequence give bit-identical trajectories (single
+//!   thread, no `parallel` feature; the seed only drives the start-pose jitter).
+
+#![allow(clippy::needless_range_loop)] // Joint, leg and link indices are the clearer loop variables.
+
+pub mod description;
+pub mod imu;
+pub(crate) mod servo;
+
+use std::time::Duration;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rapier3d::prelude::*;
+
+use crate::clock::SimTime;
+use crate::plant::{
+    ActuatorState, ImuReading, JointCommand, JointState, Plant, SimpleActuator, SimplePlant,
+    ThermalModel, ACTUATORS, GRAVITY_M_S2, JOINTS,
+};
+use description::{BodyMass, RobotDescription};
+use servo::Servo;
+
+pub use description::DescriptionError;
+pub use imu::{ImuNoise, ImuNoiseSource};
+
+type V3 = [f64; 3];
+
+/// When the robot counts as fallen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FallCriteria {
+    /// Tilt of the trunk's z axis from vertical above which it has fallen, rad (default 60°).
+    pub max_tilt_rad: f64,
+    /// Height of the trunk origin (the plate's bottom face) above the ground below which it has
+    /// fallen, m (default 0.20 m; the default pose stands at 0.46 m, a crouch at ~0.3 m).
+    pub min_height_m: f64,
+}
+
+impl Default for FallCriteria {
+    fn default() -> Self {
+        Self {
+            max_tilt_rad: 60f64.to_radians(),
+            min_height_m: 0.20,
+        }
+    }
+}
+
+/// How the legs' joints are simulated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointModel {
+    /// One reduced-coordinate multibody rooted at the free-floating trunk (18 DoF).
+    Multibody,
+    /// Twelve impulse (constraint) joints between free rigid bodies.
+    Impulse,
+    /// Per leg a multibody rooted at the coxa (femur and knee joints in reduced coordinates),
+    /// attached to the free trunk by an impulse joint at the coxa.
+    Hybrid,
+}
+
+/// How the world is run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldConfig {
+    /// Physics step, s (1–2 ms).
+    pub dt_s: f64,
+    /// Constraint solver iterations per step (rapier's default is 4).
+    pub solver_iterations: usize,
+    /// Multibody or impulse joints.
+    pub joint_model: JointModel,
+    /// Enforce the description's joint limits (extra constraints; the servos never drive
+    /// beyond them, so only a torque-off fall can reach them).
+    pub joint_limits: bool,
+    /// Seed of the start-pose jitter.
+    pub seed: u64,
+    /// Each joint's start angle is offset by a uniform random amount in ±this, rad (default 0).
+    pub start_jitter_rad: f64,
+    /// Actuator extensions at power-up, mm (channel order; the actuators are not homed).
+    pub start_extension_mm: [f64; ACTUATORS],
+    /// Hold the trunk still in the air ("on a stand") with the feet this far above the ground, m;
+    /// `None`: free-floating trunk standing on the ground.
+    pub on_stand_clearance_m: Option<f64>,
+    /// Fall detection.
+    pub fall: FallCriteria,
+    /// Supply voltage of servos, V.
+    pub supply_voltage_v: f64,
+    /// Servo motor heating.
+    pub thermal: ThermalModel,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        Self {
+            dt_s: 0.002,
+            solver_iterations: 1,
+            joint_model: JointModel::Multibody,
+            joint_limits: false,
+            seed: 0,
+            start_jitter_rad: 0.0,
+            start_extension_mm: [0.0; ACTUATORS],
+            on_stand_clearance_m: None,
+            fall: FallCriteria::default(),
+            supply_voltage_v: 12.0,
+            thermal: ThermalModel::default(),
+        }
+    }
+}
+
+/// A configuration the world cannot run with.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    /// The step is outside 0.1–5 ms.
+    #[error("physics step {dt_s} s: expected 0.0001..=0.005 s")]
+    BadStep {
+        /// The rejected step.
+        dt_s: f64,
+    },
+    /// The description is unusable.
+    #[error(transparent)]
+    Description(#[from] DescriptionError),
+}
+
+/// The truth about the robot's body, for fitness and tests (the robot itself cannot know it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GroundTruth {
+    /// Simulated time.
+    pub time: SimTime,
+    /// Trunk origin (chassis frame origin) in the world, m; the ground is z = 0, the start pose
+    /// faces +y.
+    pub position_m: V3,
+    /// Trunk orientation, unit quaternion (w, x, y, z), chassis frame to world.
+    pub orientation: [f64; 4],
+    /// Velocity of the trunk origin, m/s, world frame.
+    pub linear_velocity_m_s: V3,
+    /// Angular velocity of the trunk, rad/s, world frame.
+    pub angular_velocity_rad_s: V3,
+    /// Angle between the trunk's z axis and vertical, rad.
+    pub tilt_rad: f64,
+    /// Centre of mass of the whole robot, m, world frame.
+    pub com_m: V3,
+    /// Whether the robot has fallen since the last reset (latched).
+    pub fallen: bool,
+}
+
+/// A start pose for [`PhysicsPlant::reset_to`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StartPose {
+    /// Joint angles, rad (joint order).
+    pub joints_rad: [f64; JOINTS],
+    /// Trunk roll about y (forward), pitch about x (right), rad — tilt the start (0 = level).
+    pub tilt_rad: [f64; 2],
+}
+
+/// A leg joint in either joint model.
+#[derive(Debug, Clone, Copy)]
+enum JointRef {
+    /// Multibody joint and the child's link id in the multibody.
+    Multibody(MultibodyJointHandle, usize),
+    Impulse(ImpulseJointHandle),
+}
+
+#[derive(Debug, Clone, Copy)]
+struct LegHandles {
+    /// Coxa, femur, tibia bodies.
+    bodies: [RigidBodyHandle; 3],
+    joints: [JointRef; 3],
+    femur_capsule: ColliderHandle,
+    tibia_capsule: ColliderHandle,
+    foot: ColliderHandle,
+}
+
+/// The rapier world of one robot.
+struct Rig {
+    world: PhysicsWorld,
+    trunk: RigidBodyHandle,
+    legs: [LegHandles; 4],
+    /// Extension (femur, tibia) the geometry currently has, mm, per leg.
+    applied_ext_mm: [[f64; 2]; 4],
+    /// Extension the link capsules were last built for, mm.
+    shaped_ext_mm: [[f64; 2]; 4],
+}
+
+/// The simulated DyRET on rapier3d physics.
+pub struct PhysicsPlant {
+    desc: RobotDescription,
+    config: WorldConfig,
+    rig: Rig,
+    servos: [Servo; JOINTS],
+    actuators: [SimpleActuator; ACTUATORS],
+    /// Joint positions and velocities after the last step.
+    q_rad: [f64; JOINTS],
+    qd_rad_s: [f64; JOINTS],
+    time: SimTime,
+    step_ns: u64,
+    pending_ns: u64,
+    imu: ImuReading,
+    prev_sensor_vel: Option<V3>,
+    fallen: bool,
+    /// A push to deliver at the next step: impulse, angular impulse.
+    push: Option<(V3, V3)>,
+    /// Explicit torques on the trunk (0) and the leg links (1 + joint), N·m, world frame.
+    torques: [V3; 1 + JOINTS],
+}
+
+fn v3(a: V3) -> Vector {
+    Vector::new(a[0] as Real, a[1] as Real, a[2] as Real)
+}
+
+fn d3(v: Vector) -> V3 {
+    [f64::from(v.x), f64::from(v.y), f64::from(v.z)]
+}
+
+fn add(a: V3, b: V3) -> V3 {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+
+fn sub(a: V3, b: V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn scale(a: V3, s: f64) -> V3 {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+
+fn cross(a: V3, b: V3) -> V3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+/// Mass properties of a leg part, mirrored for right legs and shifted by `offset_m`.
+fn part(m: &BodyMass, mirrored: bool, offset_m: V3) -> (f64, V3, [[f64; 3]; 3]) {
+    let s = if mirrored { -1.0 } else { 1.0 };
+    let [xx, yy, zz, xy, xz, yz] = m.inertia_kg_m2;
+    let i = [[xx, s * xy, s * xz], [s * xy, yy, yz], [s * xz, yz, zz]];
+    let com = add([s * m.com_m[0], m.com_m[1], m.com_m[2]], offset_m);
+    (m.mass_kg, com, i)
+}
+
+/// Lump parts into one rigid body's mass properties (parallel-axis theorem).
+fn lump(parts: &[(f64, V3, [[f64; 3]; 3])]) -> MassProperties {
+    let mass: f64 = parts.iter().map(|p| p.0).sum();
+    let mut com = [0.0; 3];
+    for (m, c, _) in parts {
+        com = add(com, scale(*c, *m / mass));
+    }
+    let mut inertia = [[0.0; 3]; 3];
+    for (m, c, i) in parts {
+        let d = sub(*c, com);
+        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        for r in 0..3 {
+            for k in 0..3 {
+                let e = if r == k { d2 } else { 0.0 };
+                inertia[r][k] += i[r][k] + m * (e - d[r] * d[k]);
+            }
+        }
+    }
+    let col = |k: usize| {
+        Vector::new(
+            inertia[0][k] as Real,
+            inertia[1][k] as Real,
+            inertia[2][k] as Real,
+        )
+    };
+    MassProperties::with_inertia_matrix(
+        v3(com),
+        mass as Real,
+        Matrix::from_cols(col(0), col(1), col(2)),
+    )
+}
+
+impl Rig {
+    fn femur_mass(desc: &RobotDescription, mirrored: bool, ext_f_m: f64) -> MassProperties {
+        let l = &desc.leg;
+        lump(&[
+            part(&l.femur_upper, mirrored, [0.0; 3]),
+            part(
+                &l.femur_lower,
+                mirrored,
+                [0.0, 0.0, -l.femur_slide_origin_m - ext_f_m],
+            ),
+        ])
+    }
+
+    fn tibia_mass(desc: &RobotDescription, mirrored: bool, ext_t_m: f64) -> MassProperties {
+        let l = &desc.leg;
+        lump(&[
+            part(&l.tibia_upper, mirrored, [0.0; 3]),
+            part(
+                &l.tibia_lower,
+                mirrored,
+                [0.0, 0.0, -l.tibia_slide_origin_m - ext_t_m],
+            ),
+        ])
+    }
+
+    /// Femur capsule (femur axis to knee) and tibia capsule (knee to just above the foot sphere,
+    /// so the foot is what touches the ground), as (centre z, half height) in the link frames.
+    fn capsules(desc: &RobotDescription, ext_m: [f64; 2]) -> [(f64, f64); 2] {
+        let l = &desc.leg;
+        let femur = l.femur_length_m + ext_m[0];
+        let tibia_end = l.tibia_to_foot_centre_m + ext_m[1] - l.tibia_collision.radius_m - 0.005;
+        [
+            (-femur / 2.0, femur / 2.0),
+            (-tibia_end / 2.0, tibia_end / 2.0),
+        ]
+    }
+
+    fn build(
+        desc: &RobotDescription,
+        config: &WorldConfig,
+        pose: &StartPose,
+        ext_mm: [[f64; 2]; 4],
+    ) -> Rig {
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::new(0.0, 0.0, -GRAVITY_M_S2 as Real);
+        let ip = &mut world.integration_parameters;
+        ip.dt = config.dt_s as Real;
+        ip.num_solver_iterations = config.solver_iterations.max(1);
+        // Warm-started joints converge much better for a stiff chain of light links.
+        ip.warmstart_joints = true;
+
+        let ground = world.insert_body(RigidBodyBuilder::fixed());
+        world.insert_collider(
+            ColliderBuilder::new(SharedShape::halfspace(Vector::Z))
+                .collision_groups(InteractionGroups::new(
+                    Group::GROUP_2,
+                    Group::ALL,
+                    InteractionTestMode::And,
+                ))
+                .friction(1.0)
+                .friction_combine_rule(CoefficientCombineRule::Multiply)
+                .restitution(desc.contact.restitution as Real),
+            Some(ground),
+        );
+
+        let trunk_builder = if config.on_stand_clearance_m.is_some() {
+            RigidBodyBuilder::fixed()
+        } else {
+            RigidBodyBuilder::dynamic()
+        };
+        let t = &desc.trunk;
+        // The trunk without its coxa servos (they ride on the coxa bodies).
+        let mut trunk_parts = vec![part(&t.mass, false, [0.0; 3])];
+        for mount in &desc.legs {
+            let (m, c, i) = part(
+                &desc.leg.coxa_servo,
+                mount.mirrored,
+                mount.coxa_axis_point_m,
+            );
+            trunk_parts.push((-m, c, i.map(|r| r.map(|v| -v))));
+        }
+        let trunk = world.insert_body(
+            trunk_builder
+                .can_sleep(false)
+                .additional_mass_properties(lump(&trunk_parts)),
+        );
+        let link_collider = |shape: SharedShape, mu: f64| {
+            // The robot's colliders touch the ground only (no self-collision).
+            ColliderBuilder::new(shape)
+                .collision_groups(InteractionGroups::new(
+                    Group::GROUP_1,
+                    Group::GROUP_2,
+                    InteractionTestMode::And,
+                ))
+                .density(0.0)
+                .friction(mu as Real)
+                .friction_combine_rule(CoefficientCombineRule::Multiply)
+                .restitution(desc.contact.restitution as Real)
+        };
+        let mu_link = desc.contact.link_friction;
+        let [sx, sy, sz] = t.collision.size_m;
+        world.insert_collider(
+            link_collider(
+                SharedShape::cuboid((sx / 2.0) as Real, (sy / 2.0) as Real, (sz / 2.0) as Real),
+                mu_link,
+            )
+            .translation(v3(t.collision.centre_m)),
+            Some(trunk),
+        );
+
+        let l = &desc.leg;
+        let mut legs = Vec::with_capacity(4);
+        for (leg, mount) in desc.legs.iter().enumerate() {
+            let ext_m = [ext_mm[leg][0] / 1000.0, ext_mm[leg][1] / 1000.0];
+            let m = mount.mirrored;
+            let coxa = world.insert_body(
+                RigidBodyBuilder::dynamic()
+                    .can_sleep(false)
+                    .additional_mass_properties(lump(&[
+                        part(&l.coxa, m, [0.0; 3]),
+                        part(&l.coxa_servo, m, [0.0; 3]),
+                    ])),
+            );
+            let femur = world.insert_body(
+                RigidBodyBuilder::dynamic()
+                    .can_sleep(false)
+                    .additional_mass_properties(Self::femur_mass(desc, m, ext_m[0])),
+            );
+            let tibia = world.insert_body(
+                RigidBodyBuilder::dynamic()
+                    .can_sleep(false)
+                    .additional_mass_properties(Self::tibia_mass(desc, m, ext_m[1])),
+            );
+            let [(fc, fh), (tc, th)] = Self::capsules(desc, ext_m);
+            let femur_capsule = world.insert_collider(
+                link_collider(
+                    SharedShape::capsule_z(fh as Real, l.femur_collision.radius_m as Real),
+                    mu_link,
+                )
+                .translation(Vector::new(0.0, 0.0, fc as Real)),
+                Some(femur),
+            );
+            let tibia_capsule = world.insert_collider(
+                link_collider(
+                    SharedShape::capsule_z(th as Real, l.tibia_collision.radius_m as Real),
+                    mu_link,
+                )
+                .translation(Vector::new(0.0, 0.0, tc as Real)),
+                Some(tibia),
+            );
+            let foot = world.insert_collider(
+                link_collider(
+                    SharedShape::ball(l.foot_radius_m as Real),
+                    desc.contact.foot_friction,
+                )
+                .translation(Vector::new(
+                    0.0,
+                    0.0,
+                    (-l.tibia_to_foot_centre_m - ext_m[1]) as Real,
+                )),
+                Some(tibia),
+            );
+            let anchors = [
+                mount.coxa_axis_point_m,
+                [0.0, 0.0, -l.coxa_length_m],
+                [0.0, 0.0, -l.femur_length_m - ext_m[0]],
+            ];
+            let parents = [trunk, coxa, femur];
+            let children = [coxa, femur, tibia];
+            let mut joints = Vec::with_capacity(3);
+            for j in 0..3 {
+                let js = &l.joints[j];
+                let mut joint = RevoluteJointBuilder::new(v3(js.axis))
+                    .local_anchor1(v3(anchors[j]))
+                    .local_anchor2(Vector::ZERO)
+                    .motor_model(MotorModel::ForceBased)
+                    .contacts_enabled(false);
+                if config.joint_limits {
+                    joint = joint.limits([js.limits_rad[0] as Real, js.limits_rad[1] as Real]);
+                }
+                let multibody = match config.joint_model {
+                    JointModel::Multibody => true,
+                    JointModel::Impulse => false,
+                    JointModel::Hybrid => j > 0,
+                };
+                let r = match multibody {
+                    true => {
+                        // Insertion cannot fail: each child is new and has no parent yet.
+                        let h = world
+                            .multibody_joints
+                            .insert(parents[j], children[j], joint, true)
+                            .unwrap_or_else(|| unreachable!("multibody joint rejected"));
+                        let id = world.multibody_joints.get(h).map_or(0, |(_, id)| id);
+                        JointRef::Multibody(h, id)
+                    }
+                    false => JointRef::Impulse(world.impulse_joints.insert(
+                        parents[j],
+                        children[j],
+                        joint,
+                        true,
+                    )),
+                };
+                joints.push(r);
+            }
+            let joints = [joints[0], joints[1], joints[2]];
+            legs.push(LegHandles {
+                bodies: [coxa, femur, tibia],
+                joints,
+                femur_capsule,
+                tibia_capsule,
+                foot,
+            });
+        }
+        let legs = [legs[0], legs[1], legs[2], legs[3]];
+        let mut rig = Rig {
+            world,
+            trunk,
+            legs,
+            applied_ext_mm: ext_mm,
+            shaped_ext_mm: ext_mm,
+        };
+        rig.place(desc, config, pose);
+        rig
+    }
+
+    /// Put the joints at `pose` and the trunk where the lowest foot touches the ground (or on
+    /// the stand).
+    fn place(&mut self, desc: &RobotDescription, config: &WorldConfig, pose: &StartPose) {
+        let [roll, pitch] = pose.tilt_rad;
+        let rot = Rotation::from_axis_angle(Vector::Y, roll as Real)
+            * Rotation::from_axis_angle(Vector::X, pitch as Real);
+        self.set_trunk_and_joints(desc, Pose::from_parts(Vector::ZERO, rot), &pose.joints_rad);
+        // Lowest point of the robot's colliders relative to the trunk origin.
+        let r = desc.leg.foot_radius_m;
+        let mut lowest = f64::INFINITY;
+        for leg in &self.legs {
+            if let Some(c) = self.world.colliders.get(leg.foot) {
+                if let Some(p) = c.position_wrt_parent() {
+                    if let Some(body) = self.world.bodies.get(leg.bodies[2]) {
+                        let z = f64::from((body.position() * *p).translation.z) - r;
+                        lowest = lowest.min(z);
+                    }
+                }
+            }
+        }
+        let clearance = config.on_stand_clearance_m.unwrap_or(0.0005);
+        let z = clearance - lowest;
+        self.set_trunk_and_joints(
+            desc,
+            Pose::from_parts(Vector::new(0.0, 0.0, z as Real), rot),
+            &pose.joints_rad,
+        );
+    }
+
+    /// Body poses of every leg link for a trunk pose and joint angles (forward kinematics).
+    fn link_poses(
+        desc: &RobotDescription,
+        trunk_pose: Pose,
+        joints_rad: &[f64; JOINTS],
+        ext_mm: [[f64; 2]; 4],
+    ) -> [[Pose; 3]; 4] {
+        let l = &desc.leg;
+        std::array::from_fn(|leg| {
+            let anchors = [
+                desc.legs[leg].coxa_axis_point_m,
+                [0.0, 0.0, -l.coxa_length_m],
+                [0.0, 0.0, -l.femur_length_m - ext_mm[leg][0] / 1000.0],
+            ];
+            let mut pose = trunk_pose;
+            let mut out = [Pose::IDENTITY; 3];
+            for j in 0..3 {
+                let r = Rotation::from_axis_angle(
+                    v3(l.joints[j].axis),
+                    joints_rad[3 * leg + j] as Real,
+                );
+                pose *= Pose::from_parts(v3(anchors[j]), r);
+                out[j] = pose;
+            }
+            out
+        })
+    }
+
+    fn set_trunk_and_joints(
+        &mut self,
+        desc: &RobotDescription,
+        trunk_pose: Pose,
+        joints_rad: &[f64; JOINTS],
+    ) {
+        let still = |rb: &mut RigidBody, pose: Pose| {
+            rb.set_position(pose, true);
+            rb.set_linvel(Vector::ZERO, true);
+            rb.set_angvel(Vector::ZERO, true);
+        };
+        if let Some(rb) = self.world.bodies.get_mut(self.trunk) {
+            still(rb, trunk_pose);
+        }
+        let poses = Self::link_poses(desc, trunk_pose, joints_rad, self.applied_ext_mm);
+        for (leg, h) in self.legs.iter().enumerate() {
+            for j in 0..3 {
+                if let Some(rb) = self.world.bodies.get_mut(h.bodies[j]) {
+                    still(rb, poses[leg][j]);
+                }
+            }
+        }
+        // Each multibody (one for the robot, or one per leg): joint coordinates to the pose and
+        // the root's pose from its rigid body.
+        for leg in 0..4 {
+            let JointRef::Multibody(handle, _) = self.legs[leg].joints[2] else {
+                continue;
+            };
+            let Some((mb, _)) = self.world.multibody_joints.get_mut(handle) else {
+                continue;
+            };
+            let mut disp: Vec<Real> = vec![0.0; mb.ndofs()];
+            for (other, h) in self.legs.iter().enumerate() {
+                for j in 0..3 {
+                    if let JointRef::Multibody(_, id) = h.joints[j] {
+                        if let Some(link) = mb.link(id) {
+                            if link.rigid_body_handle() == h.bodies[j] {
+                                let q = link.joint().coords()[3];
+                                disp[link.assembly_id()] = joints_rad[3 * other + j] as Real - q;
+                            }
+                        }
+                    }
+                }
+            }
+            mb.apply_displacements(&disp);
+            mb.generalized_velocity_mut().fill(0.0);
+            mb.forward_kinematics(&self.world.bodies, true);
+            mb.update_rigid_bodies(&mut self.world.bodies, true);
+        }
+    }
+}
+
+impl PhysicsPlant {
+    /// DyRET from the shipped description (`calibration/dyret-robot.json`).
+    pub fn dyret(config: WorldConfig) -> Result<Self, WorldError> {
+        Self::new(RobotDescription::dyret(), config)
+    }
+
+    /// A robot from `desc`, standing at the description's default pose, servos torque-off.
+    pub fn new(desc: RobotDescription, config: WorldConfig) -> Result<Self, WorldError> {
+        if !(0.0001..=0.005).contains(&config.dt_s) {
+            return Err(WorldError::BadStep { dt_s: config.dt_s });
+        }
+        let ambient = config.thermal.ambient_c;
+        let servos = std::array::from_fn(|i| {
+            // `validate` guarantees every joint names a known servo.
+            let spec = desc.servo(i % 3).copied().unwrap_or(desc.servos.mx106);
+            Servo::new(spec, ambient)
+        });
+        let mut actuators = [SimpleActuator::default(); ACTUATORS];
+        for (c, a) in actuators.iter_mut().enumerate() {
+            a.state.length_mm = config.start_extension_mm[c];
+        }
+        let pose = StartPose {
+            joints_rad: desc.default_pose_rad,
+            tilt_rad: [0.0; 2],
+        };
+        let ext = Self::ext_of(&actuators);
+        let rig = Rig::build(&desc, &config, &pose, ext);
+        let step_ns = (config.dt_s * 1e9).round() as u64;
+        let mut plant = Self {
+            desc,
+            config,
+            rig,
+            servos,
+            actuators,
+            q_rad: [0.0; JOINTS],
+            qd_rad_s: [0.0; JOINTS],
+            time: SimTime::ZERO,
+            step_ns,
+            pending_ns: 0,
+            imu: ImuReading::default(),
+            prev_sensor_vel: None,
+            fallen: false,
+            push: None,
+            torques: [[0.0; 3]; 1 + JOINTS],
+        };
+        plant.reset_to(&pose);
+        Ok(plant)
+    }
+
+    fn ext_of(actuators: &[SimpleActuator; ACTUATORS]) -> [[f64; 2]; 4] {
+        std::array::from_fn(|leg| {
+            [
+                actuators[2 * leg].state.length_mm.max(0.0),
+                actuators[2 * leg + 1].state.length_mm.max(0.0),
+            ]
+        })
+    }
+
+    /// The description the robot was built from.
+    pub fn description(&self) -> &RobotDescription {
+        &self.desc
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &WorldConfig {
+        &self.config
+    }
+
+    /// The start pose of the description (its default pose, level).
+    pub fn default_start_pose(&self) -> StartPose {
+        StartPose {
+            joints_rad: self.desc.default_pose_rad,
+            tilt_rad: [0.0; 2],
+        }
+    }
+
+    /// Reset to the default pose, standing on the ground; see [`Self::reset_to`].
+    pub fn reset(&mut self) {
+        let pose = self.default_start_pose();
+        self.reset_to(&pose);
+    }
+
+    /// Put the robot at `pose` at rest with its lowest foot on the ground (plus the
+    /// configuration's seeded jitter). The servos keep their commands, temperatures and
+    /// profiles restart from the new positions; the actuators keep their lengths; the fall latch
+    /// clears. The rapier world is rebuilt, so nothing of the previous evaluation survives.
+    pub fn reset_to(&mut self, pose: &StartPose) {
+        let mut pose = *pose;
+        if self.config.start_jitter_rad > 0.0 {
+            let mut rng = ChaCha8Rng::seed_from_u64(self.config.seed);
+            let j = self.config.start_jitter_rad;
+            for q in &mut pose.joints_rad {
+                *q += rng.random_range(-j..=j);
+            }
+        }
+        for (i, q) in pose.joints_rad.iter_mut().enumerate() {
+            let [lo, hi] = self.desc.leg.joints[i % 3].limits_rad;
+            *q = q.clamp(lo, hi);
+        }
+        self.rig = Rig::build(
+            &self.desc,
+            &self.config,
+            &pose,
+            Self::ext_of(&self.actuators),
+        );
+        for s in &mut self.servos {
+            let command = s.command;
+            let temperature = s.temperature_c;
+            *s = Servo::new(s.spec, temperature);
+            s.command = command;
+        }
+        self.pending_ns = 0;
+        self.fallen = false;
+        self.prev_sensor_vel = None;
+        self.read_joints();
+        self.update_sensors(self.config.dt_s);
+    }
+
+    /// Simulated time since construction (resets do not rewind it).
+    pub fn time(&self) -> SimTime {
+        self.time
+    }
+
+    /// The physics step, s.
+    pub fn dt_s(&self) -> f64 {
+        self.config.dt_s
+    }
+
+    /// Fault injection: jam actuator `channel` (it stops moving; after 2 s of full drive it
+    /// reports stuck).
+    pub fn jam_actuator(&mut self, channel: usize, jammed: bool) {
+        if let Some(a) = self.actuators.get_mut(channel) {
+            a.jammed = jammed;
+        }
+    }
+
+    /// Fault injection: set a servo's temperature.
+    pub fn set_temperature(&mut self, joint: usize, temperature_c: f64) {
+        if let Some(s) = self.servos.get_mut(joint) {
+            s.temperature_c = temperature_c;
+        }
+    }
+
+    /// Fault injection: a push — an impulse (N·s, world frame) at the trunk's centre of mass and
+    /// an angular impulse (N·m·s), delivered as a force and torque over the next physics step
+    /// (the multibody integrates forces; it would overwrite a body velocity change).
+    pub fn push_trunk(&mut self, impulse_n_s: V3, angular_impulse_n_m_s: V3) {
+        self.push = Some((impulse_n_s, angular_impulse_n_m_s));
+    }
+
+    /// The present femur and tibia extension of every leg as the geometry has it, mm.
+    pub fn extensions_mm(&self) -> [[f64; 2]; 4] {
+        self.rig.applied_ext_mm
+    }
+
+    /// World position of each foot sphere's centre, m.
+    pub fn foot_positions_m(&self) -> [V3; 4] {
+        std::array::from_fn(|leg| {
+            self.rig
+                .world
+                .colliders
+                .get(self.rig.legs[leg].foot)
+                .map_or([0.0; 3], |c| d3(c.position().translation))
+        })
+    }
+
+    /// The truth about the trunk.
+    pub fn ground_truth(&self) -> GroundTruth {
+        let w = &self.rig.world;
+        let Some(rb) = w.bodies.get(self.rig.trunk) else {
+            return GroundTruth {
+                time: self.time,
+                position_m: [0.0; 3],
+                orientation: [1.0, 0.0, 0.0, 0.0],
+                linear_velocity_m_s: [0.0; 3],
+                angular_velocity_rad_s: [0.0; 3],
+                tilt_rad: 0.0,
+                com_m: [0.0; 3],
+                fallen: self.fallen,
+            };
+        };
+        let pos = d3(rb.translation());
+        let q = rb.rotation();
+        let omega = d3(rb.angvel());
+        let com = d3(rb.center_of_mass());
+        let v = add(d3(rb.linvel()), cross(omega, sub(pos, com)));
+        let z_axis = d3(*q * Vector::Z);
+        let mut mass = 0.0;
+        let mut com_all = [0.0; 3];
+        for (_, b) in w.bodies.iter() {
+            let m = f64::from(b.mass());
+            if m > 0.0 {
+                mass += m;
+                com_all = add(com_all, scale(d3(b.center_of_mass()), m));
+            }
+        }
+        GroundTruth {
+            time: self.time,
+            position_m: pos,
+            orientation: [q.w, q.x, q.y, q.z].map(f64::from),
+            linear_velocity_m_s: v,
+            angular_velocity_rad_s: omega,
+            tilt_rad: z_axis[2].clamp(-1.0, 1.0).acos(),
+            com_m: if mass > 0.0 {
+                scale(com_all, 1.0 / mass)
+            } else {
+                com
+            },
+            fallen: self.fallen,
+        }
+    }
+
+    fn read_joints(&mut self) {
+        let w = &self.rig.world;
+        for (leg, h) in self.rig.legs.iter().enumerate() {
+            for j in 0..3 {
+                let i = 3 * leg + j;
+                let mb = match h.joints[j] {
+                    JointRef::Multibody(h, id) => w.multibody_joints.get(h).map(|(mb, _)| (mb, id)),
+                    JointRef::Impulse(_) => None,
+                };
+                match mb {
+                    Some((mb, id)) => {
+                        if let Some(link) = mb.link(id) {
+                            self.q_rad[i] = f64::from(link.joint().coords()[3]);
+                            self.qd_rad_s[i] = mb
+                                .joint_velocity(link)
+                                .get(0)
+                                .map_or(0.0, |v| f64::from(*v));
+                        }
+                    }
+                    _ => {
+                        // Relative rotation of child to parent about the joint axis.
+                        let parent = if j == 0 {
+                            self.rig.trunk
+                        } else {
+                            h.bodies[j - 1]
+                        };
+                        let (Some(p), Some(c)) = (w.bodies.get(parent), w.bodies.get(h.bodies[j]))
+                        else {
+                            continue;
+                        };
+                        let axis = v3(self.desc.leg.joints[j].axis);
+                        let rel = p.rotation().inverse() * *c.rotation();
+                        let s = Vector::new(rel.x, rel.y, rel.z).dot(axis);
+                        let mut q = 2.0 * f64::from(s).atan2(f64::from(rel.w));
+                        if q > std::f64::consts::PI {
+                            q -= std::f64::consts::TAU;
+                        } else if q < -std::f64::consts::PI {
+                            q += std::f64::consts::TAU;
+                        }
+                        self.q_rad[i] = q;
+                        let axis_world = *p.rotation() * axis;
+                        self.qd_rad_s[i] = f64::from((c.angvel() - p.angvel()).dot(axis_world));
+                    }
+                }
+            }
+        }
+    }
+
+    /// Recompute the IMU and the fall latch from the trunk body.
+    fn update_sensors(&mut self, dt_s: f64) {
+        let Some(rb) = self.rig.world.bodies.get(self.rig.trunk) else {
+            return;
+        };
+        let q = *rb.rotation();
+        let sensor = d3(rb.position() * v3(self.desc.imu_position_m));
+        let omega = d3(rb.angvel());
+        let v_sensor = add(
+            d3(rb.linvel()),
+            cross(omega, sub(sensor, d3(rb.center_of_mass()))),
+        );
+        let accel = match self.prev_sensor_vel {
+            Some(prev) => scale(sub(v_sensor, prev), 1.0 / dt_s),
+            None => [0.0; 3],
+        };
+        self.prev_sensor_vel = Some(v_sensor);
+        // Specific force: what an accelerometer reads, a − g, with g = (0, 0, −9.81).
+        let f_world = add(accel, [0.0, 0.0, GRAVITY_M_S2]);
+        let inv = q.inverse();
+        let f = d3(inv * v3(f_world));
+        let w = d3(inv * v3(omega));
+        self.imu = ImuReading {
+            specific_force_m_s2: f,
+            rate_of_turn_rad_s: w,
+            orientation: [q.w, q.x, q.y, q.z].map(f64::from),
+        };
+        let gt = self.ground_truth();
+        if gt.tilt_rad > self.config.fall.max_tilt_rad
+            || gt.position_m[2] < self.config.fall.min_height_m
+        {
+            self.fallen = true;
+        }
+    }
+
+    /// Move the knee anchors, foot offsets, masses and capsules to the actuators' lengths.
+    fn apply_extensions(&mut self) {
+        let ext = Self::ext_of(&self.actuators);
+        for leg in 0..4 {
+            let old = self.rig.applied_ext_mm[leg];
+            if (ext[leg][0] - old[0]).abs() < 1e-4 && (ext[leg][1] - old[1]).abs() < 1e-4 {
+                continue;
+            }
+            self.rig.applied_ext_mm[leg] = ext[leg];
+            let ext_m = [ext[leg][0] / 1000.0, ext[leg][1] / 1000.0];
+            let mirrored = self.desc.legs[leg].mirrored;
+            let h = self.rig.legs[leg];
+            let l = &self.desc.leg;
+            let w = &mut self.rig.world;
+            let knee = Vector::new(0.0, 0.0, (-l.femur_length_m - ext_m[0]) as Real);
+            match h.joints[2] {
+                JointRef::Multibody(handle, id) => {
+                    if let Some(link) = w
+                        .multibody_joints
+                        .get_mut(handle)
+                        .and_then(|(mb, _)| mb.link_mut(id))
+                    {
+                        link.joint.data.set_local_anchor1(knee);
+                    }
+                }
+                JointRef::Impulse(handle) => {
+                    if let Some(joint) = w.impulse_joints.get_mut(handle, true) {
+                        joint.data.set_local_anchor1(knee);
+                    }
+                }
+            }
+            if let Some(rb) = w.bodies.get_mut(h.bodies[1]) {
+                rb.set_additional_mass_properties(
+                    Rig::femur_mass(&self.desc, mirrored, ext_m[0]),
+                    true,
+                );
+            }
+            if let Some(rb) = w.bodies.get_mut(h.bodies[2]) {
+                rb.set_additional_mass_properties(
+                    Rig::tibia_mass(&self.desc, mirrored, ext_m[1]),
+                    true,
+                );
+            }
+            if let Some(c) = w.colliders.get_mut(h.foot) {
+                c.set_position_wrt_parent(Pose::from_translation(Vector::new(
+                    0.0,
+                    0.0,
+                    (-l.tibia_to_foot_centre_m - ext_m[1]) as Real,
+                )));
+            }
+            // Capsules only matter when the robot lies on a link: rebuild them per mm.
+            let shaped = self.rig.shaped_ext_mm[leg];
+            if (ext[leg][0] - shaped[0]).abs() >= 1.0 || (ext[leg][1] - shaped[1]).abs() >= 1.0 {
+                self.rig.shaped_ext_mm[leg] = ext[leg];
+                let [(fc, fh), (tc, th)] = Rig::capsules(&self.desc, ext_m);
+                let radii = [l.femur_collision.radius_m, l.tibia_collision.radius_m];
+                for (handle, (c, hh), r) in [
+                    (h.femur_capsule, (fc, fh), radii[0]),
+                    (h.tibia_capsule, (tc, th), radii[1]),
+                ] {
+                    if let Some(col) = w.colliders.get_mut(handle) {
+                        col.set_shape(SharedShape::capsule_z(hh as Real, r as Real));
+                        col.set_position_wrt_parent(Pose::from_translation(Vector::new(
+                            0.0, 0.0, c as Real,
+                        )));
+                    }
+                }
+            }
+        }
+    }
+
+    /// One fixed physics step.
+    fn physics_step(&mut self) {
+        let dt_s = self.config.dt_s;
+        let voltage = self.config.supply_voltage_v;
+        for (c, a) in self.actuators.iter_mut().enumerate() {
+            SimplePlant::step_actuator(a, c, dt_s);
+            // The board's rule: full PWM for 2 s without moving is stuck (until a new command).
+            a.state.stuck = a.jammed && a.stalled_s >= 2.0;
+        }
+        self.apply_extensions();
+
+        // Each servo's motor as a force-based velocity motor on its joint.
+        self.torques = [[0.0; 3]; 1 + JOINTS];
+        let rig = &mut self.rig;
+        let w = &mut rig.world;
+        for (leg, h) in rig.legs.iter().enumerate() {
+            for j in 0..3 {
+                let i = 3 * leg + j;
+                let d = self.servos[i].drive(self.q_rad[i], self.qd_rad_s[i], voltage, dt_s);
+                let set = |data: &mut GenericJoint, sign: f64| {
+                    data.set_motor_velocity(
+                        JointAxis::AngX,
+                        (sign * d.target_vel_rad_s) as Real,
+                        d.damping_nm_s_rad as Real,
+                    );
+                    data.set_motor_max_force(JointAxis::AngX, d.max_torque_nm as Real);
+                };
+                match h.joints[j] {
+                    JointRef::Multibody(handle, id) => {
+                        // In reduced coordinates the motor's damping is the DoF's implicit
+                        // damping (free: it sits in the mass matrix) and the rest an explicit
+                        // torque pair on the joint's two bodies — no constraint to solve.
+                        let Some((mb, _)) = w.multibody_joints.get_mut(handle) else {
+                            continue;
+                        };
+                        let Some(link) = mb.link(id) else {
+                            continue;
+                        };
+                        let dof = link.assembly_id();
+                        let axis =
+                            d3(link.local_to_world().rotation * v3(self.desc.leg.joints[j].axis));
+                        let b = d.damping_nm_s_rad;
+                        let w_rad_s = self.qd_rad_s[i];
+                        let tau = (b * (d.target_vel_rad_s - w_rad_s))
+                            .clamp(-d.max_torque_nm, d.max_torque_nm)
+                            + b * w_rad_s;
+                        let t = scale(axis, tau);
+                        let parent = if j == 0 { 0 } else { i };
+                        self.torques[1 + i] = add(self.torques[1 + i], t);
+                        self.torques[parent] = sub(self.torques[parent], t);
+                        mb.damping_mut()[dof] = b as Real;
+                        mb.frictions_mut()[dof] = d.friction_nm as Real;
+                    }
+                    JointRef::Impulse(handle) => {
+                        // (Dry friction is not modelled on impulse joints.) Rapier's impulse
+                        // joint motor measures the velocity of body 1 relative to body 2.
+                        if let Some(joint) = w.impulse_joints.get_mut(handle, false) {
+                            set(&mut joint.data, 1.0);
+                        }
+                    }
+                }
+            }
+        }
+        let (push_force, push_torque) = match self.push.take() {
+            Some((p, l)) => (scale(p, 1.0 / dt_s), scale(l, 1.0 / dt_s)),
+            None => ([0.0; 3], [0.0; 3]),
+        };
+        self.torques[0] = add(self.torques[0], push_torque);
+        for k in 0..=JOINTS {
+            let handle = if k == 0 {
+                rig.trunk
+            } else {
+                rig.legs[(k - 1) / 3].bodies[(k - 1) % 3]
+            };
+            if let Some(rb) = w.bodies.get_mut(handle) {
+                rb.reset_torques(false);
+                rb.add_torque(v3(self.torques[k]), false);
+                if k == 0 {
+                    rb.reset_forces(false);
+                    rb.add_force(v3(push_force), false);
+                }
+            }
+        }
+
+        rig.world.step();
+        self.time = self.time.after(Duration::from_nanos(self.step_ns));
+        self.read_joints();
+        let thermal = self.config.thermal;
+        for s in &mut self.servos {
+            s.heat(&thermal, dt_s);
+        }
+        self.update_sensors(dt_s);
+    }
+}
+
+impl Plant for PhysicsPlant {
+    fn command_joint(&mut self, joint: usize, command: &JointCommand) {
+        if let Some(s) = self.servos.get_mut(joint) {
+            s.command = *command;
+        }
+    }
+
+    fn joint_state(&self, joint: usize) -> JointState {
+        match self.servos.get(joint) {
+            Some(s) => s.state(
+                self.q_rad[joint],
+                self.qd_rad_s[joint],
+                self.config.supply_voltage_v,
+            ),
+            None => JointState::default(),
+        }
+    }
+
+    fn command_actuator(&mut self, channel: usize, goal_mm: Option<f64>) {
+        if let Some(a) = self.actuators.get_mut(channel) {
+            a.goal_mm = goal_mm;
+            a.homing = false;
+            a.stalled_s = 0.0;
+            a.state.stuck = false;
+        }
+    }
+
+    fn home_actuator(&mut self, channel: usize) {
+        if let Some(a) = self.actuators.get_mut(channel) {
+            a.homing = true;
+            a.stalled_s = 0.0;
+            a.state.stuck = false;
+        }
+    }
+
+    fn actuator_state(&self, channel: usize) -> ActuatorState {
+        self.actuators
+            .get(channel)
+            .map(|a| a.state)
+            .unwrap_or_default()
+    }
+
+    fn imu(&self) -> ImuReading {
+        self.imu
+    }
+
+    fn step(&mut self, dt: Duration) {
+        let ns = u64::try_from(dt.as_nanos()).unwrap_or(u64::MAX);
+        self.pending_ns = self.pending_ns.saturating_add(ns);
+        while self.pending_ns >= self.step_ns {
+            self.pending_ns -= self.step_ns;
+            self.physics_step();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,313 @@
+use super::*;
+use crate::plant::{MX106_MAX_SPEED_RAD_S, TIBIA_TRAVEL_MM};
+
+const MS: Duration = Duration::from_millis(1);
+
+/// All servos on at `pose` with the control table's default gains.
+fn hold(plant: &mut PhysicsPlant, pose: &[f64; JOINTS]) {
+    for (j, q) in pose.iter().enumerate() {
+        plant.command_joint(
+            j,
+            &JointCommand {
+                torque_on: true,
+                goal_rad: *q,
+                ..JointCommand::default()
+            },
+        );
+    }
+}
+
+fn standing() -> PhysicsPlant {
+    let mut p = PhysicsPlant::dyret(WorldConfig::default()).unwrap();
+    let pose = p.description().default_pose_rad;
+    hold(&mut p, &pose);
+    p
+}
+
+#[test]
+fn stands_at_the_default_pose_for_10_s_and_the_imu_reads_gravity() {
+    let mut p = standing();
+    let start = p.ground_truth();
+    // The default pose puts the body origin ~0.46 m up (dyret-model.md §1).
+    assert!(
+        (start.position_m[2] - 0.46).abs() < 0.01,
+        "{:?}",
+        start.position_m
+    );
+    p.step(Duration::from_secs(1)); // settle onto the servos' compliance
+    let settled = p.ground_truth().position_m[2];
+    let (mut lo, mut hi) = (settled, settled);
+    for _ in 0..900 {
+        p.step(Duration::from_millis(10));
+        let z = p.ground_truth().position_m[2];
+        lo = lo.min(z);
+        hi = hi.max(z);
+    }
+    let gt = p.ground_truth();
+    assert_eq!(gt.time, SimTime::ZERO.after(Duration::from_secs(10)));
+    assert!(!gt.fallen);
+    assert!(hi - lo < 0.003, "height varied {lo}..{hi} m");
+    assert!(
+        (start.position_m[2] - settled).abs() < 0.01,
+        "sagged {start:?} → {settled}"
+    );
+    assert!(gt.tilt_rad < 0.02, "{}", gt.tilt_rad);
+    let imu = p.imu();
+    let [fx, fy, fz] = imu.specific_force_m_s2;
+    assert!((fz - GRAVITY_M_S2).abs() < 0.05, "{fz}");
+    assert!(fx.abs() < 0.2 && fy.abs() < 0.2, "{fx} {fy}");
+    assert!(imu.rate_of_turn_rad_s.iter().all(|w| w.abs() < 0.01));
+    // Holding the pose costs some current, and the knees carry the most.
+    let knee = p.joint_state(2).current_a.abs();
+    assert!(knee > 0.1 && knee < 3.0, "{knee}");
+}
+
+fn on_stand() -> PhysicsPlant {
+    let mut p = PhysicsPlant::dyret(WorldConfig {
+        on_stand_clearance_m: Some(0.2),
+        ..WorldConfig::default()
+    })
+    .unwrap();
+    let pose = p.description().default_pose_rad;
+    hold(&mut p, &pose);
+    p.step(Duration::from_millis(300));
+    p
+}
+
+#[test]
+fn a_joint_reaches_its_goal_no_faster_than_the_servo_can() {
+    let mut p = on_stand();
+    let start = p.joint_state(2).position_rad;
+    let goal = start + 1.0;
+    let cmd = JointCommand {
+        torque_on: true,
+        goal_rad: goal,
+        ..JointCommand::default()
+    };
+    p.command_joint(2, &cmd);
+    let mut t_reach = None;
+    let mut vmax: f64 = 0.0;
+    for k in 1..=1000 {
+        p.step(MS);
+        let s = p.joint_state(2);
+        vmax = vmax.max(s.velocity_rad_s.abs());
+        if t_reach.is_none() && (s.position_rad - goal).abs() < 0.02 {
+            t_reach = Some(k as f64 * 1e-3);
+        }
+    }
+    let t = t_reach.expect("never reached the goal");
+    assert!(vmax <= MX106_MAX_SPEED_RAD_S * 1.02, "{vmax} rad/s");
+    assert!(t >= 0.98 / MX106_MAX_SPEED_RAD_S, "{t} s");
+    assert!(t < 0.5, "{t} s");
+    assert!((p.joint_state(2).position_rad - goal).abs() < 0.03);
+
+    // With a profile velocity the joint follows the profile.
+    let cmd = JointCommand {
+        goal_rad: start,
+        profile_velocity_rad_s: Some(1.0),
+        ..cmd
+    };
+    p.command_joint(2, &cmd);
+    let mut t_reach = None;
+    for k in 1..=2000 {
+        p.step(MS);
+        let s = p.joint_state(2);
+        assert!(s.velocity_rad_s.abs() < 1.2, "{}", s.velocity_rad_s);
+        if t_reach.is_none() && (s.position_rad - start).abs() < 0.02 {
+            t_reach = Some(k as f64 * 1e-3);
+        }
+    }
+    let t = t_reach.expect("never reached the goal");
+    assert!((t - 1.0).abs() < 0.1, "{t} s");
+}
+
+#[test]
+fn a_leg_length_change_takes_the_time_the_actuator_speed_implies() {
+    // On the stand: the foot moves along the tibia by the extension.
+    let mut p = on_stand();
+    let foot0 = p.foot_positions_m()[0];
+    p.command_actuator(1, Some(8.0));
+    p.step(Duration::from_secs(4));
+    let half = p.extensions_mm()[0][1];
+    assert!((half - 4.0).abs() < 0.05, "{half} mm after 4 s");
+    assert!(p.actuator_state(1).moving);
+    p.step(Duration::from_millis(4_500));
+    let done = p.actuator_state(1);
+    assert!(
+        !done.moving && (done.length_mm - 8.0).abs() <= ACTUATOR_DEADBAND,
+        "{done:?}"
+    );
+    assert!(done.length_mm <= TIBIA_TRAVEL_MM);
+    let moved = sub(p.foot_positions_m()[0], foot0);
+    let moved_mm = (moved[0] * moved[0] + moved[1] * moved[1] + moved[2] * moved[2]).sqrt() * 1e3;
+    assert!(
+        (moved_mm - done.length_mm).abs() < 0.3,
+        "foot moved {moved_mm} mm"
+    );
+
+    // Standing: longer tibias lift the body. Less than the geometric 0.87 mm/mm of the
+    // default pose, because the feet, held by friction, cannot spread and the legs flex.
+    let mut p = standing();
+    p.step(Duration::from_millis(500));
+    let z0 = p.ground_truth().position_m[2];
+    for leg in 0..4 {
+        p.command_actuator(2 * leg + 1, Some(8.0));
+    }
+    p.step(Duration::from_secs(9));
+    let rise = p.ground_truth().position_m[2] - z0;
+    assert!(rise > 0.004 && rise < 0.007, "rose {rise} m");
+}
+
+const ACTUATOR_DEADBAND: f64 = crate::plant::ACTUATOR_DEADBAND_MM + 1e-6;
+
+#[test]
+fn a_jammed_actuator_is_stuck_and_homing_finds_zero() {
+    let mut p = on_stand();
+    p.jam_actuator(0, true);
+    p.command_actuator(0, Some(5.0));
+    p.step(Duration::from_millis(2_100));
+    let s = p.actuator_state(0);
+    assert!(s.stuck && s.length_mm == 0.0, "{s:?}");
+    p.jam_actuator(0, false);
+    p.command_actuator(0, Some(2.0));
+    p.step(Duration::from_millis(2_000));
+    p.home_actuator(0);
+    p.step(Duration::from_millis(2_500));
+    let s = p.actuator_state(0);
+    assert!(s.homed && s.length_mm == 0.0 && !s.stuck, "{s:?}");
+}
+
+fn run_seeded(seed: u64) -> GroundTruth {
+    let mut p = PhysicsPlant::dyret(WorldConfig {
+        seed,
+        start_jitter_rad: 0.02,
+        ..WorldConfig::default()
+    })
+    .unwrap();
+    let pose = p.description().default_pose_rad;
+    for k in 0..100 {
+        let t = k as f64 * 0.01;
+        let mut q = pose;
+        for (j, v) in q.iter_mut().enumerate() {
+            *v += 0.1 * (std::f64::consts::TAU * 1.5 * t + j as f64).sin();
+        }
+        hold(&mut p, &q);
+        p.step(Duration::from_millis(10));
+    }
+    p.ground_truth()
+}
+
+#[test]
+fn the_same_seed_gives_a_bit_identical_final_pose() {
+    let bits = |g: &GroundTruth| {
+        let mut v: Vec<u64> = g.position_m.iter().map(|x| x.to_bits()).collect();
+        v.extend(g.orientation.iter().map(|x| x.to_bits()));
+        v
+    };
+    let a = run_seeded(11);
+    let b = run_seeded(11);
+    assert_eq!(bits(&a), bits(&b));
+    assert_ne!(bits(&a), bits(&run_seeded(12)));
+}
+
+#[test]
+fn a_pushed_robot_is_detected_as_fallen() {
+    let mut p = standing();
+    p.step(Duration::from_millis(500));
+    assert!(!p.ground_truth().fallen);
+    // A hard shove sideways high on the body: roll it over.
+    p.push_trunk([6.0, 0.0, 0.0], [0.0, 2.0, 0.0]);
+    p.step(Duration::from_secs(3));
+    let gt = p.ground_truth();
+    assert!(gt.fallen, "{gt:?}");
+    // A reset stands it up again.
+    p.reset();
+    p.step(Duration::from_millis(200));
+    assert!(!p.ground_truth().fallen);
+
+    let mut p = standing();
+    p.reset_to(&StartPose {
+        joints_rad: p.description().default_pose_rad,
+        tilt_rad: [70f64.to_radians(), 0.0],
+    });
+    p.step(Duration::from_millis(2));
+    assert!(p.ground_truth().fallen);
+}
+
+#[test]
+fn a_bad_step_is_rejected() {
+    let e = PhysicsPlant::dyret(WorldConfig {
+        dt_s: 0.05,
+        ..WorldConfig::default()
+    });
+    assert!(matches!(e, Err(WorldError::BadStep { .. })));
+}
+
+#[test]
+#[ignore]
+fn diag_print() {
+    for model in [JointModel::Impulse, JointModel::Multibody] {
+        let mut p = PhysicsPlant::dyret(WorldConfig {
+            on_stand_clearance_m: Some(0.2),
+            joint_model: model,
+            ..WorldConfig::default()
+        })
+        .unwrap();
+        let pose = p.description().default_pose_rad;
+        hold(&mut p, &pose);
+        println!("{model:?}");
+        for k in 0..8 {
+            p.step(Duration::from_millis(50));
+            let s: Vec<String> = (0..3)
+                .map(|j| {
+                    let s = p.joint_state(j);
+                    format!(
+                        "{:+.3}/{:+.3}/{:+.2}A",
+                        s.position_rad, s.velocity_rad_s, s.current_a
+                    )
+                })
+                .collect();
+            println!("{k} {}", s.join("  "));
+        }
+    }
+}
+
+#[test]
+#[ignore]
+fn diag_stand() {
+    for (model, it) in [
+        (JointModel::Hybrid, 1),
+        (JointModel::Hybrid, 2),
+        (JointModel::Hybrid, 4),
+        (JointModel::Multibody, 1),
+        (JointModel::Multibody, 4),
+        (JointModel::Impulse, 2),
+    ] {
+        let mut p = PhysicsPlant::dyret(WorldConfig {
+            joint_model: model,
+            solver_iterations: it,
+            ..WorldConfig::default()
+        })
+        .unwrap();
+        let pose = p.description().default_pose_rad;
+        hold(&mut p, &pose);
+        let mut line = format!("{model:?} {it}:");
+        for _ in 0..10 {
+            p.step(Duration::from_secs(1));
+            let g = p.ground_truth();
+            line += &format!(" {:.4}", g.position_m[2]);
+        }
+        let f = p.foot_positions_m();
+        line += &format!(
+            " | tilt {:.4} fz {:.3} foot0 {:.4},{:.4} q {:.3} {:.3} {:.3}",
+            p.ground_truth().tilt_rad,
+            p.imu().specific_force_m_s2[2],
+            f[0][0],
+            f[0][1],
+            p.joint_state(0).position_rad,
+            p.joint_state(1).position_rad,
+            p.joint_state(2).position_rad
+        );
+        println!("{line}");
+    }
+}
