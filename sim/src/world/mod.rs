@@ -1,30 +1,45 @@
 //! The physical DyRET: a rapier3d multibody that implements [`Plant`].
 //!
 //! - **Model.** Built from a [`RobotDescription`] (`calibration/dyret-robot.json`): the trunk
-//!   (chassis, electronics, IMU and the four coxa servos) is the free-floating root of one
-//!   multibody (reduced coordinates); each leg adds three revolute links — coxa, femur, tibia —
-//!   with the lumped masses of `dyret-model.md` §2. A multibody rather than impulse joints: the
-//!   joints are exact (no drift or joint softness between a 1.2 kg trunk and 34 g coxa brackets),
-//!   the joint angle and velocity are the generalized coordinates the servos measure, and joint
-//!   damping/friction are per-DoF and implicit.
-//! - **Servos.** See [`servo`]: profile, PID to PWM, a DC-motor speed–torque curve, current and
-//!   heat. The motor torque is applied directly as a pair of equal and opposite torques on the two
-//!   bodies of the joint (exactly a generalized joint torque in reduced coordinates), so the
-//!   stiffness is in N·m/rad whatever the link inertia.
+//!   (chassis, electronics, IMU) is the free-floating root of one multibody (reduced
+//!   coordinates, 6 + 12 DoF); each leg adds three revolute links — coxa (carrying its MX-64, see
+//!   [`description::LegSpec::coxa_servo`]), femur, tibia — with the lumped masses of
+//!   `dyret-model.md` §2.
+//! - **Why a multibody** ([`JointModel`]; `physics_bench --model` compares them). Standing 10 s
+//!   at the default pose, 2 ms step: the multibody at 1 solver iteration holds the trunk height
+//!   to 0.01 mm and every joint on its goal (~40 µs/step). Twelve impulse joints (13.5 µs/step at
+//!   1 iteration, 30 at 4, 53 at 8) let the coxa joints creep from 0.18 rad to −0.12 (1
+//!   iteration), 0.11 (4) or 0.16 (8) in those 10 s while the servos hold full torque, and the
+//!   robot falls in the walking bench at 1 iteration; per-leg multibodies hung on the trunk by
+//!   impulse coxa joints (29 µs/step at 1 iteration) creep the same way (to −0.05 rad). The
+//!   multibody's joints are exact, its joint angle and velocity are the generalized coordinates
+//!   a servo measures, and its per-DoF damping is implicit.
+//! - **Servos.** See the `servo` module: profile, PID to PWM, a DC-motor speed–torque curve,
+//!   current and heat. On the multibody the motor's back-EMF damping is the DoF's implicit
+//!   damping and the rest of the (clamped) torque an explicit pair of equal and opposite torques
+//!   on the joint's two bodies — exactly a generalized joint torque, so the stiffness is in
+//!   N·m/rad whatever the link inertia, and no motor constraint has to be solved. On impulse
+//!   joints the same motor is rapier's force-based velocity motor.
 //! - **Leg lengths.** The extensions are not degrees of freedom: when an actuator moves, the knee
 //!   joint's anchor in the femur body, the foot's offset in the tibia body, both bodies' mass
-//!   properties and the link capsules are moved. At [`ACTUATOR_SPEED_MM_S`] the change is
-//!   quasi-static.
+//!   properties and (per mm) the link capsules are moved. At [`ACTUATOR_SPEED_MM_S`] the change
+//!   is quasi-static.
 //! - **Contacts.** Foot spheres (μ = `contact.foot_friction`, 1.5 as the model's foot sphere),
 //!   link capsules and the trunk box (μ = `contact.link_friction`) against a ground half-space;
 //!   friction combines by multiplication with the ground's 1.0, so the robot's value is the
 //!   contact's. No self-collision (the model has `self_collide`, but DyRET's gaits never cross
-//!   legs and it costs solver time).
+//!   legs and it costs solver time). No CCD. Joint limits off by default
+//!   ([`WorldConfig::joint_limits`]).
 //! - **Time.** A fixed step ([`WorldConfig::dt_s`], 2 ms by default: five steps per 100 Hz control
-//!   tick; stable for the stiffest servo gains in the control table's range, see the tests),
-//!   accumulated from whatever durations [`Plant::step`] is given. Deterministic: the same
+//!   tick; the largest the brief allows, because the step costs ~40 µs whatever its length; the
+//!   stiffest P gain of the control table is stable at it, see the tests; the D term is
+//!   explicit, and the largest D gains make the lighter links oscillate at 2 ms), accumulated from
+//!   whatever durations [`Plant::step`] is given. One solver iteration: more change nothing
+//!   measurable in the tests on the multibody and cost ~25 µs each. Deterministic: the same
 //!   description, configuration and command sequence give bit-identical trajectories (single
 //!   thread, no `parallel` feature; the seed only drives the start-pose jitter).
+//!
+//! [`ACTUATOR_SPEED_MM_S`]: crate::plant::ACTUATOR_SPEED_MM_S
 
 #![allow(clippy::needless_range_loop)] // Joint, leg and link indices are the clearer loop variables.
 
@@ -344,6 +359,8 @@ impl Rig {
         ip.num_solver_iterations = config.solver_iterations.max(1);
         // Warm-started joints converge much better for a stiff chain of light links.
         ip.warmstart_joints = true;
+        // Nothing here is fast or thin enough to tunnel at 2 ms: no CCD.
+        ip.max_ccd_substeps = 0;
 
         let ground = world.insert_body(RigidBodyBuilder::fixed());
         world.insert_collider(

@@ -235,6 +235,44 @@ fn a_pushed_robot_is_detected_as_fallen() {
 }
 
 #[test]
+fn the_stiffest_p_gain_is_stable_and_torque_off_lets_a_leg_swing() {
+    let mut p = on_stand();
+    let pose = p.description().default_pose_rad;
+    for (j, q) in pose.iter().enumerate() {
+        p.command_joint(
+            j,
+            &JointCommand {
+                torque_on: true,
+                goal_rad: *q + 0.05,
+                p_gain_raw: 16_383,
+                i_gain_raw: 1_000,
+                ..JointCommand::default()
+            },
+        );
+    }
+    p.step(Duration::from_secs(1));
+    for j in 0..JOINTS {
+        let s = p.joint_state(j);
+        assert!(
+            (s.position_rad - pose[j] - 0.05).abs() < 0.01,
+            "joint {j}: {s:?}"
+        );
+        assert!(s.velocity_rad_s.abs() < 0.05, "joint {j}: {s:?}");
+    }
+    // Torque off: the FL femur swings under the leg's weight, slowed by the passive damping
+    // (the knee alone stays put: its 0.14 N·m of gravity torque is below the 0.3 N·m friction).
+    p.command_joint(1, &JointCommand::default());
+    let before = p.joint_state(1).position_rad;
+    p.step(Duration::from_millis(500));
+    let after = p.joint_state(1);
+    assert!(
+        (after.position_rad - before).abs() > 0.03,
+        "{before} → {after:?}"
+    );
+    assert_eq!(after.current_a, 0.0);
+}
+
+#[test]
 fn a_bad_step_is_rejected() {
     let e = PhysicsPlant::dyret(WorldConfig {
         dt_s: 0.05,
@@ -281,7 +319,10 @@ fn diag_stand() {
         (JointModel::Hybrid, 4),
         (JointModel::Multibody, 1),
         (JointModel::Multibody, 4),
+        (JointModel::Impulse, 1),
         (JointModel::Impulse, 2),
+        (JointModel::Impulse, 4),
+        (JointModel::Impulse, 8),
     ] {
         let mut p = PhysicsPlant::dyret(WorldConfig {
             joint_model: model,
