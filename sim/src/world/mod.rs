@@ -5,21 +5,25 @@
 //!   coordinates, 6 + 12 DoF); each leg adds three revolute links — coxa (carrying its MX-64, see
 //!   [`description::LegSpec::coxa_servo`]), femur, tibia — with the lumped masses of
 //!   `dyret-model.md` §2.
-//! - **Why a multibody** ([`JointModel`]; `physics_bench --model` compares them). Standing 10 s
-//!   at the default pose, 2 ms step: the multibody at 1 solver iteration holds the trunk height
-//!   to 0.01 mm and every joint on its goal (~40 µs/step). Twelve impulse joints (13.5 µs/step at
-//!   1 iteration, 30 at 4, 53 at 8) let the coxa joints creep from 0.18 rad to −0.12 (1
-//!   iteration), 0.11 (4) or 0.16 (8) in those 10 s while the servos hold full torque, and the
-//!   robot falls in the walking bench at 1 iteration; per-leg multibodies hung on the trunk by
-//!   impulse coxa joints (29 µs/step at 1 iteration) creep the same way (to −0.05 rad). The
-//!   multibody's joints are exact, its joint angle and velocity are the generalized coordinates
-//!   a servo measures, and its per-DoF damping is implicit.
+//! - **Why a multibody** ([`JointModel`]; `physics_bench --model` compares them). With the
+//!   default 2 ms step and 1 solver iteration the multibody passes every test here and stands
+//!   10 s with the trunk height constant to 0.01 mm, but costs ~40 µs/step (rapier's multibody
+//!   mass matrix and its LU factorisation are ~60 % of that). Twelve impulse joints cost ~14–19
+//!   µs/step and stand as still (0.6 mm lower: joint compliance), but the stiffest P gain makes
+//!   the coxa oscillate and a profiled move stops short of its goal (two tests fail), and the
+//!   walking bench's distance changes by 30 % between 1 and 2 iterations (multibody: 8 % between
+//!   1 and 4). Per-leg multibodies on impulse coxa joints cost ~29–44 µs/step. On impulse
+//!   joints, rapier's own motor let the joints creep under load at any iteration count (coxa
+//!   0.18 → −0.12 rad in 10 s at 1 iteration), so the motor torque is applied explicitly there
+//!   too. The multibody's joints are exact, its joint angle and velocity are the generalized
+//!   coordinates a servo measures, and its per-DoF damping is implicit.
 //! - **Servos.** See the `servo` module: profile, PID to PWM, a DC-motor speed–torque curve,
 //!   current and heat. On the multibody the motor's back-EMF damping is the DoF's implicit
 //!   damping and the rest of the (clamped) torque an explicit pair of equal and opposite torques
 //!   on the joint's two bodies — exactly a generalized joint torque, so the stiffness is in
 //!   N·m/rad whatever the link inertia, and no motor constraint has to be solved. On impulse
-//!   joints the same motor is rapier's force-based velocity motor.
+//!   joints the torque is explicit with torque on, and rapier's force-based velocity motor
+//!   towards 0 is the passive damping with torque off.
 //! - **Leg lengths.** The extensions are not degrees of freedom: when an actuator moves, the knee
 //!   joint's anchor in the femur body, the foot's offset in the tibia body, both bodies' mass
 //!   properties and (per mm) the link capsules are moved. At [`ACTUATOR_SPEED_MM_S`] the change
@@ -1022,7 +1026,7 @@ impl PhysicsPlant {
         }
         self.apply_extensions();
 
-        // Each servo's motor as a force-based velocity motor on its joint.
+        // Each servo: explicit torque pairs (and implicit damping on the multibody).
         self.torques = [[0.0; 3]; 1 + JOINTS];
         let rig = &mut self.rig;
         let w = &mut rig.world;
@@ -1065,10 +1069,31 @@ impl PhysicsPlant {
                         mb.frictions_mut()[dof] = d.friction_nm as Real;
                     }
                     JointRef::Impulse(handle) => {
-                        // (Dry friction is not modelled on impulse joints.) Rapier's impulse
-                        // joint motor measures the velocity of body 1 relative to body 2.
+                        // Torque on: the whole clamped motor torque as an explicit torque pair
+                        // (rapier's motor on an impulse joint let the joints creep). Torque off:
+                        // rapier's velocity motor towards 0 is the passive damping. (Dry
+                        // friction is not modelled on impulse joints.)
+                        let torque_on = self.servos[i].command.torque_on;
+                        if torque_on {
+                            let parent = if j == 0 { rig.trunk } else { h.bodies[j - 1] };
+                            let axis = w.bodies.get(parent).map_or([0.0; 3], |rb| {
+                                d3(*rb.rotation() * v3(self.desc.leg.joints[j].axis))
+                            });
+                            let tau = (d.damping_nm_s_rad
+                                * (d.target_vel_rad_s - self.qd_rad_s[i]))
+                                .clamp(-d.max_torque_nm, d.max_torque_nm);
+                            let t = scale(axis, tau);
+                            let parent = if j == 0 { 0 } else { i };
+                            self.torques[1 + i] = add(self.torques[1 + i], t);
+                            self.torques[parent] = sub(self.torques[parent], t);
+                        }
                         if let Some(joint) = w.impulse_joints.get_mut(handle, false) {
-                            set(&mut joint.data, 1.0);
+                            if torque_on {
+                                joint.data.set_motor_velocity(JointAxis::AngX, 0.0, 0.0);
+                                joint.data.set_motor_max_force(JointAxis::AngX, 0.0);
+                            } else {
+                                set(&mut joint.data, 1.0);
+                            }
                         }
                     }
                 }
