@@ -281,38 +281,12 @@ fn a_bad_step_is_rejected() {
     assert!(matches!(e, Err(WorldError::BadStep { .. })));
 }
 
+/// Not a check: prints, per joint model and iteration count, the trunk height each second of
+/// 10 s standing and the final tilt, IMU z, FL foot x/y and FL joint angles (the figures of the
+/// module documentation). `cargo test -p dyret-sim compare_joint_models -- --ignored --nocapture`
 #[test]
 #[ignore]
-fn diag_print() {
-    for model in [JointModel::Impulse, JointModel::Multibody] {
-        let mut p = PhysicsPlant::dyret(WorldConfig {
-            on_stand_clearance_m: Some(0.2),
-            joint_model: model,
-            ..WorldConfig::default()
-        })
-        .unwrap();
-        let pose = p.description().default_pose_rad;
-        hold(&mut p, &pose);
-        println!("{model:?}");
-        for k in 0..8 {
-            p.step(Duration::from_millis(50));
-            let s: Vec<String> = (0..3)
-                .map(|j| {
-                    let s = p.joint_state(j);
-                    format!(
-                        "{:+.3}/{:+.3}/{:+.2}A",
-                        s.position_rad, s.velocity_rad_s, s.current_a
-                    )
-                })
-                .collect();
-            println!("{k} {}", s.join("  "));
-        }
-    }
-}
-
-#[test]
-#[ignore]
-fn diag_stand() {
+fn compare_joint_models_standing() {
     for (model, it) in [
         (JointModel::Hybrid, 1),
         (JointModel::Hybrid, 2),
