@@ -5,18 +5,21 @@
 //!   coordinates, 6 + 12 DoF); each leg adds three revolute links — coxa (carrying its MX-64, see
 //!   [`description::LegSpec::coxa_servo`]), femur, tibia — with the lumped masses of
 //!   `dyret-model.md` §2.
-//! - **Why a multibody** ([`JointModel`]; `physics_bench --model` compares them). With the
-//!   default 2 ms step and 1 solver iteration the multibody passes every test here and stands
-//!   10 s with the trunk height constant to 0.01 mm, but costs ~40 µs/step (rapier's multibody
-//!   mass matrix and its LU factorisation are ~60 % of that). Twelve impulse joints cost ~14–19
-//!   µs/step and stand as still (0.6 mm lower: joint compliance), but the stiffest P gain makes
-//!   the coxa oscillate and a profiled move stops short of its goal (two tests fail), and the
-//!   walking bench's distance changes by 30 % between 1 and 2 iterations (multibody: 8 % between
-//!   1 and 4). Per-leg multibodies on impulse coxa joints cost ~29–44 µs/step. On impulse
-//!   joints, rapier's own motor let the joints creep under load at any iteration count (coxa
-//!   0.18 → −0.12 rad in 10 s at 1 iteration), so the motor torque is applied explicitly there
-//!   too. The multibody's joints are exact, its joint angle and velocity are the generalized
-//!   coordinates a servo measures, and its per-DoF damping is implicit.
+//! - **Why a multibody** ([`JointModel`]; `physics_bench --model` compares them; figures at 2 ms,
+//!   1 solver iteration, CPU time on the shared 2-core machine). The multibody passes every test
+//!   here and stands 10 s with the trunk height constant to 0.01 mm, at ~38–55 µs/step (rapier's
+//!   multibody mass matrix and its LU factorisation are ~60 % of that).
+//!   [`JointModel::Hybrid`] (a multibody per leg from the coxa down, hung on the trunk by an
+//!   impulse coxa joint) passes the same tests and stands as still at ~29–34 µs/step; its
+//!   walking-bench distance is ~9 % longer than the multibody's at every iteration count and
+//!   step tried (both move ±8 % between 1 and 4 iterations).
+//!   Twelve impulse joints cost ~14–19 µs/step and stand 0.6 mm lower (joint compliance), but
+//!   with the torque acting on one light body before an unconverged solver spreads it, the
+//!   stiffness depends on the link inertia: the stiffest P gain makes the coxa oscillate and a
+//!   profiled move stops short of its goal (two tests fail), and the walking distance changes
+//!   30 % between 1 and 2 iterations. On impulse joints rapier's own motor let the joints creep
+//!   under load at any iteration count (coxa 0.18 → −0.12 rad in 10 s at 1 iteration), so the
+//!   servo torque is explicit there too.
 //! - **Servos.** See the `servo` module: profile, PID to PWM, a DC-motor speed–torque curve,
 //!   current and heat. On the multibody the motor's back-EMF damping is the DoF's implicit
 //!   damping and the rest of the (clamped) torque an explicit pair of equal and opposite torques

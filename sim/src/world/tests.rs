@@ -273,6 +273,32 @@ fn the_stiffest_p_gain_is_stable_and_torque_off_lets_a_leg_swing() {
 }
 
 #[test]
+fn the_hybrid_joint_model_stands_still() {
+    let mut p = PhysicsPlant::dyret(WorldConfig {
+        joint_model: JointModel::Hybrid,
+        ..WorldConfig::default()
+    })
+    .unwrap();
+    let pose = p.description().default_pose_rad;
+    hold(&mut p, &pose);
+    p.step(Duration::from_secs(1));
+    let z = p.ground_truth().position_m[2];
+    p.step(Duration::from_secs(3));
+    let gt = p.ground_truth();
+    assert!(
+        (gt.position_m[2] - z).abs() < 0.001 && gt.tilt_rad < 0.01,
+        "{gt:?}"
+    );
+    assert!((p.imu().specific_force_m_s2[2] - GRAVITY_M_S2).abs() < 0.05);
+    for j in 0..JOINTS {
+        assert!(
+            (p.joint_state(j).position_rad - pose[j]).abs() < 0.05,
+            "joint {j}"
+        );
+    }
+}
+
+#[test]
 fn a_bad_step_is_rejected() {
     let e = PhysicsPlant::dyret(WorldConfig {
         dt_s: 0.05,
