@@ -62,8 +62,8 @@ use rapier3d::prelude::*;
 
 use crate::clock::SimTime;
 use crate::plant::{
-    ActuatorState, ImuReading, JointCommand, JointState, Plant, SimpleActuator, SimplePlant,
-    ThermalModel, ACTUATORS, GRAVITY_M_S2, JOINTS,
+    actuator_travel_mm, ActuatorState, ImuReading, JointCommand, JointState, Plant, SimpleActuator,
+    SimplePlant, ThermalModel, ACTUATORS, GRAVITY_M_S2, JOINTS,
 };
 use description::{BodyMass, RobotDescription};
 use servo::Servo;
@@ -671,7 +671,7 @@ impl PhysicsPlant {
         });
         let mut actuators = [SimpleActuator::default(); ACTUATORS];
         for (c, a) in actuators.iter_mut().enumerate() {
-            a.state.length_mm = config.start_extension_mm[c];
+            a.state.length_mm = config.start_extension_mm[c].clamp(0.0, actuator_travel_mm(c));
         }
         let pose = StartPose {
             joints_rad: desc.default_pose_rad,
@@ -1037,10 +1037,10 @@ impl PhysicsPlant {
             for j in 0..3 {
                 let i = 3 * leg + j;
                 let d = self.servos[i].drive(self.q_rad[i], self.qd_rad_s[i], voltage, dt_s);
-                let set = |data: &mut GenericJoint, sign: f64| {
+                let set = |data: &mut GenericJoint| {
                     data.set_motor_velocity(
                         JointAxis::AngX,
-                        (sign * d.target_vel_rad_s) as Real,
+                        d.target_vel_rad_s as Real,
                         d.damping_nm_s_rad as Real,
                     );
                     data.set_motor_max_force(JointAxis::AngX, d.max_torque_nm as Real);
@@ -1095,7 +1095,7 @@ impl PhysicsPlant {
                                 joint.data.set_motor_velocity(JointAxis::AngX, 0.0, 0.0);
                                 joint.data.set_motor_max_force(JointAxis::AngX, 0.0);
                             } else {
-                                set(&mut joint.data, 1.0);
+                                set(&mut joint.data);
                             }
                         }
                     }
