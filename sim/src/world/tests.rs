@@ -220,6 +220,21 @@ fn a_pushed_robot_is_detected_as_fallen() {
     p.step(Duration::from_secs(3));
     let gt = p.ground_truth();
     assert!(gt.fallen, "{gt:?}");
+    // Lying still, the IMU reads gravity in the tilted sensor frame: f = Rᵀ·(0, 0, g).
+    p.step(Duration::from_secs(2));
+    let gt = p.ground_truth();
+    let [w, x, y, z] = gt.orientation;
+    // Third row of R (world z in body axes) is Rᵀ·ẑ.
+    let up = [
+        2.0 * (x * z - w * y),
+        2.0 * (y * z + w * x),
+        1.0 - 2.0 * (x * x + y * y),
+    ];
+    let f = p.imu().specific_force_m_s2;
+    for k in 0..3 {
+        assert!((f[k] - GRAVITY_M_S2 * up[k]).abs() < 0.3, "{f:?} vs {up:?}");
+    }
+    assert!(up[2] < 0.5, "not tilted: {up:?}");
     // A reset stands it up again.
     p.reset();
     p.step(Duration::from_millis(200));
