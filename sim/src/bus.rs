@@ -249,7 +249,8 @@ impl Core {
         if let Some(i) = self.find(id) {
             if srl_allows(self.devices[i].status_return_level(), code) {
                 let start = t.after(self.devices[i].return_delay());
-                self.send_status(start, i, id, Err(error), 0);
+                let alert = self.devices[i].alert();
+                self.send_status(start, alert, id, Err(error), 0);
             }
         }
     }
@@ -272,7 +273,8 @@ impl Core {
                     let fw = d.firmware_version();
                     self.data[..3].copy_from_slice(&[model[0], model[1], fw]);
                     let start = t.after(d.return_delay());
-                    self.send_status(start, i, id, Ok(()), 3);
+                    let alert = d.alert();
+                    self.send_status(start, alert, id, Ok(()), 3);
                 }
             }
             InstructionParams::Read { address, length } if !broadcast => {
@@ -285,7 +287,8 @@ impl Core {
                 if srl_allows(srl, code) {
                     let len = if result.is_ok() { n } else { 0 };
                     let start = t.after(self.devices[i].return_delay());
-                    self.send_status(start, i, id, result, len);
+                    let alert = self.devices[i].alert();
+                    self.send_status(start, alert, id, result, len);
                 }
             }
             InstructionParams::Read { .. } => {}
@@ -353,6 +356,8 @@ impl Core {
                 plant: &mut *plant,
             };
             let d = &mut self.devices[i];
+            // Reboot and Factory Reset answer before restarting: the status shows the old alert.
+            let alert_before = d.alert();
             let result = match params {
                 InstructionParams::Write { address, data } => d.write(ctx, address, data),
                 InstructionParams::RegWrite { address, data } => d.reg_write(ctx, address, data),
@@ -365,8 +370,17 @@ impl Core {
                 }
                 _ => Err(ErrorNumber::InstructionError),
             };
+            let restarts = matches!(
+                params,
+                InstructionParams::Reboot | InstructionParams::FactoryReset { .. }
+            );
+            let alert = if restarts {
+                alert_before
+            } else {
+                self.devices[i].alert()
+            };
             if !broadcast && srl_allows(srl, code) {
-                self.send_status(t.after(delay), i, id, result, 0);
+                self.send_status(t.after(delay), alert, id, result, 0);
             }
             if !broadcast {
                 // One device per ID answers.
@@ -391,7 +405,8 @@ impl Core {
             let fw = d.firmware_version();
             self.data[..3].copy_from_slice(&[model[0], model[1], fw]);
             let start = ready.after(d.return_delay());
-            ready = self.send_status(start, i, id, Ok(()), 3);
+            let alert = d.alert();
+            ready = self.send_status(start, alert, id, Ok(()), 3);
         }
         self.order = order;
     }
@@ -419,7 +434,8 @@ impl Core {
                 self.devices[i].read(&mut Ctx { now: t, plant }, address, &mut self.data[..n]);
             let len = if result.is_ok() { n } else { 0 };
             let start = ready.after(self.devices[i].return_delay());
-            ready = self.send_status(start, i, id, result, len);
+            let alert = self.devices[i].alert();
+            ready = self.send_status(start, alert, id, result, len);
         }
     }
 
@@ -491,18 +507,18 @@ impl Core {
         }
     }
 
-    /// Encodes a status of device `index` (as ID `id`) with `self.data[..len]`, applies the
-    /// faults and puts it on the line from `start`; returns when its last byte is on the wire.
+    /// Encodes a status from `id` with `self.data[..len]`, applies the faults and puts it on the
+    /// line from `start`; returns when its last byte is on the wire.
     fn send_status(
         &mut self,
         start: SimTime,
-        index: usize,
+        alert: bool,
         id: u8,
         result: Outcome,
         len: usize,
     ) -> SimTime {
         let number = result.err().unwrap_or(ErrorNumber::None);
-        let error = StatusError::new(self.devices[index].alert(), number);
+        let error = StatusError::new(alert, number);
         // Stuffing adds at most one byte per three.
         let need = packet_len(len + 1 + len.div_ceil(3) + 1);
         if self.tx.len() < need {
