@@ -482,3 +482,36 @@ impl SimPort {
         self.robot.advance_by(d);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn handles_can_cross_threads() {
+        fn send_sync<T: Send + Sync>() {}
+        send_sync::<SimRobot>();
+        send_sync::<SimPort>();
+    }
+
+    #[test]
+    fn advancing_steps_the_plant_in_fixed_steps() {
+        let robot = SimRobot::new(SimplePlant::new(), SimConfig::default());
+        robot.with_plant(|p| {
+            p.command_joint(
+                0,
+                &JointCommand {
+                    torque_on: true,
+                    goal_rad: 1.0,
+                    profile_velocity_rad_s: Some(1.0),
+                    ..JointCommand::default()
+                },
+            )
+        });
+        robot.advance_by(Duration::from_micros(2_500));
+        // Steps at 1 ms and 2 ms; the third is due at 3 ms.
+        let p = robot.with_plant(|p| p.joint_state(0).position_rad);
+        assert!((p - 0.002).abs() < 1e-12, "{p}");
+        assert_eq!(robot.now(), SimTime(2_500_000));
+    }
+}

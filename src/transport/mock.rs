@@ -2,18 +2,26 @@
 //!
 //! ```
 //! use dyret::transport::Transport;
-//! let robot = dyret_sim::SimRobot::dyret();
-//! let mut bus = robot.servo_port();
-//! bus.write_all(&[0xFF, 0xFF, 0xFD, 0x00, 0x01, 0x03, 0x00, 0x01, 0x19, 0x4E]).unwrap();
-//! let mut buf = [0u8; 64];
-//! let mut got = 0;
-//! while got < 14 {
-//!     let n = bus.read(&mut buf[got..], std::time::Duration::from_millis(5)).unwrap();
-//!     assert!(n > 0, "servo 1 answers its ping");
-//!     got += n;
+//! use std::time::Duration;
+//!
+//! // Drivers are generic over Transport; the simulator's port is one.
+//! fn ping_reply<T: Transport>(bus: &mut T) -> Vec<u8> {
+//!     bus.write_all(&[0xFF, 0xFF, 0xFD, 0x00, 0x01, 0x03, 0x00, 0x01, 0x19, 0x4E]).unwrap();
+//!     let mut reply = Vec::new();
+//!     let mut buf = [0u8; 64];
+//!     while let Ok(n @ 1..) = bus.read(&mut buf, Duration::from_millis(2)) {
+//!         reply.extend_from_slice(&buf[..n]);
+//!     }
+//!     reply
 //! }
-//! assert_eq!(&buf[9..11], &321u16.to_le_bytes()); // MX-106 at ID 1
+//! let robot = dyret_sim::SimRobot::dyret();
+//! let reply = ping_reply(&mut robot.servo_port());
+//! assert_eq!(reply.len(), 14);
+//! assert_eq!(&reply[9..11], &321u16.to_le_bytes()); // MX-106 at ID 1
 //! ```
+//!
+//! `SimPort` also has inherent methods of the same names (infallible: `read` returns `usize`); with
+//! the port's concrete type in scope, call the trait's as `Transport::read(&mut port, …)`.
 //!
 //! Time is simulated: `read` advances the robot's clock (stepping the plant) instead of sleeping,
 //! and [`Transport::now`] is that clock.

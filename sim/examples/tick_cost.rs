@@ -1,0 +1,84 @@
+//! Cost of the emulated bus per 100 Hz control tick: one Sync Write of 12 goals and one Bulk Read
+//! of the servos' state block (124×23) and the board's (128×47), read byte by byte as a driver
+//! would, on the kinematic plant. Prints bytes on the wire, bus time per tick and the speed-up over
+//! real time.
+//!
+//! `cargo run -p dyret-sim --release --example tick_cost`
+
+use std::time::{Duration, Instant};
+
+use dyret_firmware_protocol::dynamixel::{self as dxl, Event, StreamDecoder};
+use dyret_sim::SimRobot;
+
+fn main() {
+    let robot = SimRobot::dyret();
+    let mut port = robot.servo_port();
+    let mut buf = [0u8; 1024];
+    // Return Delay Time 0 on every servo, as the robot configures them.
+    for id in 0..12u8 {
+        let n = dxl::encode_write(&mut buf, id, 9, &[0]).unwrap();
+        port.write_all(&buf[..n]);
+        port.read(&mut buf, Duration::from_millis(2));
+        robot.advance_by(Duration::from_millis(2));
+        port.clear_input();
+    }
+    let mut goals = [[0u8; 4]; 12];
+    let mut entries: Vec<dxl::BulkReadEntry> = (0..12)
+        .map(|id| dxl::BulkReadEntry {
+            id,
+            address: 124,
+            length: 23,
+        })
+        .collect();
+    entries.push(dxl::BulkReadEntry {
+        id: 20,
+        address: 128,
+        length: 47,
+    });
+    let mut read_req = [0u8; 128];
+    let read_len = dxl::encode_bulk_read(&mut read_req, &entries).unwrap();
+    let mut rx = StreamDecoder::<2048>::new();
+    let ticks = 2_000u32;
+    let tick = Duration::from_millis(10);
+    let mut wire_bytes = 0usize;
+    let mut bus_time = Duration::ZERO;
+    let wall = Instant::now();
+    for k in 0..ticks {
+        let start = robot.now();
+        for (j, g) in goals.iter_mut().enumerate() {
+            *g = (2048 + ((k as i32 + j as i32) % 200 - 100)).to_le_bytes();
+        }
+        let sw: Vec<(u8, &[u8])> = goals
+            .iter()
+            .enumerate()
+            .map(|(i, g)| (i as u8, &g[..]))
+            .collect();
+        let n = dxl::encode_sync_write(&mut buf, 116, 4, &sw).unwrap();
+        port.write_all(&buf[..n]);
+        port.write_all(&read_req[..read_len]);
+        wire_bytes += n + read_len;
+        let mut replies = 0;
+        let mut chunk = [0u8; 256];
+        while replies < 13 {
+            let got = port.read(&mut chunk, Duration::from_millis(5));
+            assert!(got > 0, "reply timed out at tick {k}");
+            wire_bytes += got;
+            rx.feed(&chunk[..got], |e| {
+                if let Event::Packet { .. } = e {
+                    replies += 1;
+                }
+            });
+        }
+        bus_time += robot.now().since(start);
+        robot.advance_to(start.after(tick));
+    }
+    let wall = wall.elapsed();
+    let simulated = tick * ticks;
+    println!(
+        "{ticks} ticks: {} bytes/tick on the wire, bus busy {:.0} µs/tick, {:.1} µs wall/tick, {:.0}x real time",
+        wire_bytes / ticks as usize,
+        bus_time.as_secs_f64() * 1e6 / f64::from(ticks),
+        wall.as_secs_f64() * 1e6 / f64::from(ticks),
+        simulated.as_secs_f64() / wall.as_secs_f64()
+    );
+}
