@@ -71,3 +71,18 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn an_inter_byte_gap_over_1_5_ms_discards_the_instruction() {
+    let mut h = Host::new();
+    let ping = pkt(|b| dxl::encode_ping(b, 2));
+    h.send(&ping[..5]);
+    h.robot.advance_by(Duration::from_micros(1_600));
+    h.send(&ping[5..]);
+    assert!(h.replies().is_empty());
+    // A 1.4 ms gap is tolerated.
+    h.send(&ping[..5]);
+    h.robot.advance_by(Duration::from_micros(1_400));
+    h.send(&ping[5..]);
+    assert_eq!(h.replies().len(), 1);
+}
