@@ -6,6 +6,7 @@
 //! `{"kind":"dropped","offset":N,"length":N,"reason":"bad_crc"|…,"bytes":[…]}`.
 
 pub mod dynamixel;
+pub mod xbus;
 
 use std::io::Write;
 
@@ -49,9 +50,6 @@ pub enum DecodeError {
     /// The hex input is malformed.
     #[error("reading hex input: {0}")]
     Hex(#[from] HexError),
-    /// This build has no Xbus decoder.
-    #[error("xbus decoding is not in this build")]
-    XbusNotInBuild,
     /// Writing the output failed.
     #[error("writing output: {0}")]
     Io(#[from] std::io::Error),
@@ -129,7 +127,7 @@ pub fn run(
     };
     match protocol {
         Protocol::Dynamixel => dynamixel::decode_all(&bytes, &mut emit),
-        Protocol::Xbus => return Err(DecodeError::XbusNotInBuild),
+        Protocol::Xbus => xbus::decode_all(&bytes, &mut emit),
     }
     if let Some(e) = io_error {
         return Err(e.into());
@@ -198,9 +196,22 @@ mod tests {
     }
 
     #[test]
-    fn xbus_is_a_clear_error_in_this_build() {
+    fn xbus_goes_through_the_same_frame() {
         let mut out = Vec::new();
-        let err = run(Protocol::Xbus, false, b"FA FF", &mut out).unwrap_err();
-        assert_eq!(err.to_string(), "xbus decoding is not in this build");
+        // GoToConfig, then two bytes of noise.
+        let lines = run(Protocol::Xbus, false, b"FA FF 30 00 D1 00 13", &mut out).unwrap();
+        assert_eq!(lines, 2);
+        let text = String::from_utf8(out).unwrap();
+        let mut it = text
+            .lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap());
+        let frame = it.next().unwrap();
+        assert_eq!(frame["kind"], "frame");
+        assert_eq!(frame["mid"], 0x30);
+        assert_eq!(frame["message"], "go_to_config");
+        let dropped = it.next().unwrap();
+        assert_eq!(dropped["kind"], "dropped");
+        assert_eq!(dropped["offset"], 5);
+        assert_eq!(dropped["bytes"], serde_json::json!([0, 0x13]));
     }
 }
