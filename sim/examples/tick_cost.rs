@@ -74,11 +74,20 @@ fn main() {
     }
     let wall = wall.elapsed();
     let simulated = tick * ticks;
+    // The same robot without bus traffic: plant steps and device ticks only.
+    let idle = Instant::now();
+    robot.advance_by(simulated);
+    let idle = idle.elapsed();
     println!(
         "{ticks} ticks: {} bytes/tick on the wire, bus busy {:.0} µs/tick, {:.1} µs wall/tick, {:.0}x real time",
         wire_bytes / ticks as usize,
         bus_time.as_secs_f64() * 1e6 / f64::from(ticks),
         wall.as_secs_f64() * 1e6 / f64::from(ticks),
         simulated.as_secs_f64() / wall.as_secs_f64()
+    );
+    println!(
+        "idle (no bus traffic): {:.1} µs wall/tick, {:.0}x real time",
+        idle.as_secs_f64() * 1e6 / f64::from(ticks),
+        simulated.as_secs_f64() / idle.as_secs_f64()
     );
 }
