@@ -501,3 +501,38 @@ fn hardware_alert_fault_sets_bits_and_clears_with_reboot() {
     assert_eq!(h.read(6, 70, 1)[0].error, 0);
     assert_eq!(mx::HARDWARE_ERROR_STATUS.address, 70);
 }
+
+#[test]
+fn input_voltage_outside_the_limits_shuts_down_when_selected() {
+    use dyret_sim::plant::SimplePlant;
+    let mut h = Host::new();
+    // Default Shutdown (52) does not select input voltage: no alert.
+    h.robot
+        .with_plant_as::<SimplePlant, _>(|p| p.supply_voltage_v = 17.0)
+        .unwrap();
+    h.robot.advance_by(Duration::from_millis(3));
+    assert_eq!(h.read(2, 144, 2)[0].params, 170u16.to_le_bytes());
+    assert_eq!(h.read(2, 70, 1)[0].error, 0);
+    // Selected on servo 2 (torque off, so EEPROM is writable): latched with the alert.
+    assert_eq!(h.write_err(2, 63, &[52 | hw::INPUT_VOLTAGE]), 0);
+    h.robot.advance_by(Duration::from_millis(3));
+    let r = h.read(2, 70, 1);
+    assert_eq!((r[0].error, r[0].params[0]), (0x80, hw::INPUT_VOLTAGE));
+    assert_eq!(h.write_err(2, 64, &[1]), 0x80);
+    assert_eq!(h.read_u8(2, 64), 0, "no torque while shut down");
+    // Back in range: still latched until Reboot.
+    h.robot
+        .with_plant_as::<SimplePlant, _>(|p| p.supply_voltage_v = 12.0)
+        .unwrap();
+    h.robot.advance_by(Duration::from_millis(3));
+    assert_eq!(h.read(2, 70, 1)[0].error, 0x80);
+    h.one(&pkt(|b| dxl::encode_reboot(b, 2)));
+    assert_eq!(h.read(2, 70, 1)[0].error, 0);
+    // A Clear with the wrong key is refused.
+    let mut clear = pkt(|b| dxl::encode_clear_multi_turn(b, 2));
+    clear[9] ^= 1;
+    let n = clear.len();
+    let crc = dxl::crc::crc16(&clear[..n - 2]).to_le_bytes();
+    clear[n - 2..].copy_from_slice(&crc);
+    assert_eq!(h.one(&clear).error, RANGE);
+}
