@@ -184,7 +184,7 @@ impl DxlBus {
                 Event::Dropped { reason, bytes, .. } => {
                     self.core.stats.dropped_bytes += bytes.len() as u64;
                     if reason == DropReason::BadCrc {
-                        self.core.crc_error(t, bytes, plant);
+                        self.core.crc_error(t, bytes);
                     }
                 }
             }
@@ -235,7 +235,7 @@ impl Core {
     }
 
     /// A corrupt instruction: a unicast one gets CRC Error (per its Status Return Level).
-    fn crc_error(&mut self, t: SimTime, frame: &[u8], _plant: &mut dyn Plant) {
+    fn crc_error(&mut self, t: SimTime, frame: &[u8]) {
         if frame.len() < 8 {
             return;
         }

@@ -286,7 +286,8 @@ impl SimRobot {
         g.advance_to(t);
     }
 
-    /// Runs `f` on the plant (ground truth, fault hooks).
+    /// Runs `f` on the plant (ground truth, fault hooks). The robot is locked meanwhile: `f` must
+    /// not call back into this robot or its ports.
     pub fn with_plant<R>(&self, f: impl FnOnce(&mut dyn Plant) -> R) -> R {
         f(self.lock().plant.as_plant_mut())
     }
