@@ -6,4 +6,5 @@
 pub mod config;
 pub mod decode;
 pub mod evolution;
+pub mod robot;
 pub mod transport;

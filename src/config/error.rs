@@ -62,9 +62,9 @@ impl FieldProblem {
 }
 
 /// Formats `file[:line:col]: field: message`.
-struct Located<'a> {
-    file: &'a std::path::Path,
-    problem: &'a FieldProblem,
+pub(crate) struct Located<'a> {
+    pub(crate) file: &'a std::path::Path,
+    pub(crate) problem: &'a FieldProblem,
 }
 
 impl fmt::Display for Located<'_> {
@@ -86,7 +86,7 @@ impl fmt::Display for Located<'_> {
 }
 
 /// Formats a list of problems, one per line, each with the file.
-fn located_list(file: &std::path::Path, problems: &[FieldProblem]) -> String {
+pub(crate) fn located_list(file: &std::path::Path, problems: &[FieldProblem]) -> String {
     problems
         .iter()
         .map(|problem| Located { file, problem }.to_string())

@@ -13,7 +13,7 @@
 //! its line and column, and what was expected — both for syntax and type errors (from `toml`) and for
 //! the range and consistency checks of [`DaemonConfig::validate`].
 
-mod error;
+pub(crate) mod error;
 
 pub use error::{ConfigError, FieldProblem, LineCol};
 

@@ -1,0 +1,937 @@
+//! The calibration file and the one place where joint angles become servo ticks (and back) and
+//! actuator lengths become board units.
+//!
+//! The file is JSON (format in `calibration/README.md`): per joint its name, ID, model, zero offset,
+//! direction and limits in radians; per actuator channel its limits in mm; the geometry the gait's
+//! kinematics assumes. [`CalibrationFile`] is the file as written; [`Calibration`] is a validated
+//! calibration, the only kind that converts, so a conversion never meets a missing joint or an
+//! inverted limit.
+//!
+//! The conversion of joint `j` (`k = 4096 / 2π` ticks per radian):
+//! `ticks = zero_offset_ticks + direction · round(k · clamp(rad, lower, upper))`.
+//! Validation guarantees that the ticks of both limits are within the servo's 0–4095, so every goal
+//! produced is a valid Goal Position inside the calibrated limits, whatever the input.
+
+use std::fmt;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use dyret_firmware_protocol::control_table::actuator_board::{Channel, CHANNELS};
+use dyret_firmware_protocol::control_table::units;
+use serde::{Deserialize, Serialize};
+
+use super::{Joint, JointKind, JOINT_COUNT};
+use crate::config::error::{format_path, located_list, missing_field_path, Located};
+use crate::config::FieldProblem;
+
+/// The calibration file of the repository (relative to the repository root).
+pub const REPOSITORY_CALIBRATION_PATH: &str = "calibration/dyret.json";
+
+/// The installed calibration file, the daemon's default (`paths.calibration_file`).
+pub const INSTALLED_CALIBRATION_PATH: &str = "/etc/dyret/calibration.json";
+
+/// The file format this code reads and writes.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// Highest position tick of a servo (12-bit encoder, 0–4095 is one revolution).
+pub const MAX_TICKS: i32 = 4095;
+
+/// The raw reading at 0 rad in the original robot's convention (no offset).
+pub const NOMINAL_ZERO_TICKS: i32 = 2048;
+
+/// Physical stroke of the femur actuators, mm.
+pub const FEMUR_STROKE_MM: f64 = 50.0;
+
+/// Physical stroke of the tibia actuators, mm.
+pub const TIBIA_STROKE_MM: f64 = 95.0;
+
+/// A servo position in raw ticks (0.088° each).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct Ticks(pub i32);
+
+impl fmt::Display for Ticks {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} ticks", self.0)
+    }
+}
+
+/// The servo model of a joint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ServoModel {
+    /// MX-64 (2.0): the coxa joints.
+    Mx64,
+    /// MX-106 (2.0): the femur and tibia joints.
+    Mx106,
+}
+
+impl ServoModel {
+    /// The model the joint kind uses on DyRET.
+    #[must_use]
+    pub const fn for_kind(kind: JointKind) -> Self {
+        match kind {
+            JointKind::Coxa => Self::Mx64,
+            JointKind::Femur | JointKind::Tibia => Self::Mx106,
+        }
+    }
+
+    /// The control-table model (model number, table).
+    #[must_use]
+    pub const fn mx_model(self) -> dyret_firmware_protocol::control_table::mx::MxModel {
+        use dyret_firmware_protocol::control_table::mx::MxModel;
+        match self {
+            Self::Mx64 => MxModel::Mx64,
+            Self::Mx106 => MxModel::Mx106,
+        }
+    }
+
+    /// The name used in the file: `mx64` or `mx106`.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Mx64 => "mx64",
+            Self::Mx106 => "mx106",
+        }
+    }
+}
+
+/// Whether the servo's ticks grow with the joint angle (+1) or against it (−1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Direction {
+    /// `+1`: ticks increase with the angle.
+    Positive,
+    /// `-1`: ticks decrease as the angle increases.
+    Negative,
+}
+
+impl Direction {
+    /// +1 or −1.
+    #[must_use]
+    pub const fn sign(self) -> i32 {
+        match self {
+            Self::Positive => 1,
+            Self::Negative => -1,
+        }
+    }
+}
+
+impl Serialize for Direction {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_i32(self.sign())
+    }
+}
+
+impl<'de> Deserialize<'de> for Direction {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct DirectionVisitor;
+        impl serde::de::Visitor<'_> for DirectionVisitor {
+            type Value = Direction;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("the integer 1 or -1")
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Direction, E> {
+                match v {
+                    1 => Ok(Direction::Positive),
+                    -1 => Ok(Direction::Negative),
+                    _ => Err(E::invalid_value(serde::de::Unexpected::Signed(v), &self)),
+                }
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Direction, E> {
+                match v {
+                    1 => Ok(Direction::Positive),
+                    _ => Err(E::invalid_value(serde::de::Unexpected::Unsigned(v), &self)),
+                }
+            }
+        }
+        deserializer.deserialize_any(DirectionVisitor)
+    }
+}
+
+/// A closed interval `[lower, upper]` (radians for joints, mm for actuators).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    /// Lowest allowed value.
+    pub lower: f64,
+    /// Highest allowed value.
+    pub upper: f64,
+}
+
+impl Limits {
+    /// `value` clamped into the interval (a valid interval: finite, `lower < upper`) and whether it
+    /// moved. ±∞ clamp to the nearer limit; NaN is the caller's business.
+    fn clamp(self, value: f64) -> (f64, bool) {
+        let clamped = value.clamp(self.lower, self.upper);
+        (clamped, clamped != value)
+    }
+}
+
+/// One joint's calibration, as in the file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointCalibration {
+    /// `fl_coxa` … `bl_tibia`, in joint order.
+    pub name: String,
+    /// Servo ID on the bus.
+    pub id: u8,
+    /// Servo model (`mx64` for coxa joints, `mx106` for femur and tibia).
+    pub model: ServoModel,
+    /// The raw Present Position with the joint at 0 rad (its zero pose), ticks.
+    pub zero_offset_ticks: i32,
+    /// `1` if the ticks grow with the joint angle, `-1` if they fall.
+    pub direction: Direction,
+    /// The allowed joint angles, rad (joint frame of dyret-model.md: 0 = leg straight down).
+    pub limits_rad: Limits,
+}
+
+/// One actuator channel's calibration, as in the file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActuatorCalibration {
+    /// `fl_femur`, `fl_tibia`, … `bl_tibia`, in the board's channel order.
+    pub name: String,
+    /// The allowed extensions, mm (0 = fully retracted, the homing point).
+    pub limits_mm: Limits,
+}
+
+/// The dimensions the gait's kinematics assumes, mm (dyret-robot.md, "Geometry").
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Geometry {
+    /// Coxa axis → femur joint.
+    pub coxa_mm: f64,
+    /// Femur joint → knee at zero femur extension.
+    pub femur_mm: f64,
+    /// Knee → foot tip at zero tibia extension.
+    pub tibia_mm: f64,
+    /// Neutral foot position outward of the coxa axis.
+    pub foot_outward_mm: f64,
+    /// Extra backward shift of the rear legs' neutral foot.
+    pub rear_foot_back_mm: f64,
+    /// Ground height (foot z in the leg frame) at zero extension; negative (below the coxa).
+    pub ground_base_z_mm: f64,
+    /// Ground height drop per mm of total extension (femur + tibia), mm/mm.
+    pub ground_drop_per_extension_mm: f64,
+}
+
+impl Geometry {
+    /// The original robot's control code geometry (dyret-robot.md).
+    pub const ORIGINAL: Geometry = Geometry {
+        coxa_mm: 72.0,
+        femur_mm: 185.0,
+        tibia_mm: 255.0,
+        foot_outward_mm: 80.0,
+        rear_foot_back_mm: 30.0,
+        ground_base_z_mm: -430.0,
+        ground_drop_per_extension_mm: 0.8,
+    };
+}
+
+/// The calibration file as written: plain data, not yet validated.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationFile {
+    /// Format version ([`FORMAT_VERSION`]).
+    pub format_version: u32,
+    /// Free text: which robot, who calibrated it and when.
+    #[serde(default)]
+    pub note: String,
+    /// The 12 joints in joint order.
+    pub joints: Vec<JointCalibration>,
+    /// The 8 actuator channels in the board's order.
+    pub actuators: Vec<ActuatorCalibration>,
+    /// The kinematic dimensions.
+    pub geometry: Geometry,
+}
+
+/// Why a calibration file could not be used or written.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrationError {
+    /// The file could not be read.
+    #[error("{}: cannot read the calibration file: {source}", file.display())]
+    Read {
+        /// The file.
+        file: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Not valid JSON, or a field is missing, unknown or of the wrong type.
+    #[error("{}", Located { file, problem })]
+    Parse {
+        /// The file.
+        file: PathBuf,
+        /// The field (JSON path such as `joints[4].limits_rad.lower`), its line and column, and
+        /// what was expected.
+        problem: FieldProblem,
+    },
+    /// Parsed, but inconsistent or out of range.
+    #[error("{}", located_list(file, problems))]
+    Invalid {
+        /// The file.
+        file: PathBuf,
+        /// Every problem found (at least one).
+        problems: Vec<FieldProblem>,
+    },
+    /// The file could not be written.
+    #[error("{}: cannot write the calibration file: {source}", file.display())]
+    Write {
+        /// The file (or its temporary or backup copy).
+        file: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl CalibrationError {
+    /// The problems this error reports (empty for I/O errors).
+    #[must_use]
+    pub fn problems(&self) -> &[FieldProblem] {
+        match self {
+            Self::Parse { problem, .. } => std::slice::from_ref(problem),
+            Self::Invalid { problems, .. } => problems,
+            Self::Read { .. } | Self::Write { .. } => &[],
+        }
+    }
+}
+
+/// A conversion that has no safe answer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum ConversionError {
+    /// The commanded joint angle is NaN: there is no nearest allowed angle. The control loop keeps
+    /// the previous goal (holds) and reports the fault.
+    #[error("{joint}: commanded angle is NaN")]
+    JointNaN {
+        /// The joint.
+        joint: Joint,
+    },
+    /// The commanded actuator length is NaN.
+    #[error("actuator channel {channel}: commanded length is NaN")]
+    LengthNaN {
+        /// The channel index 0–7.
+        channel: usize,
+    },
+}
+
+/// A joint goal: a Goal Position within the calibrated limits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Goal {
+    /// The Goal Position to write.
+    pub ticks: Ticks,
+    /// True if the commanded angle was outside the limits (including ±∞) and was clamped.
+    pub clamped: bool,
+}
+
+/// An actuator goal: a Goal Length within the calibrated limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LengthGoal {
+    /// The Goal Length to write, 0.01 mm.
+    pub raw: i16,
+    /// The clamped length, mm.
+    pub length_mm: f64,
+    /// True if the commanded length was outside the limits and was clamped.
+    pub clamped: bool,
+}
+
+/// A validated calibration: 12 joints, 8 actuator channels, geometry.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Calibration {
+    note: String,
+    joints: [JointCalibration; JOINT_COUNT],
+    actuators: [ActuatorCalibration; CHANNELS],
+    geometry: Geometry,
+}
+
+/// The name of actuator channel `channel` in the file: `fl_femur` … `bl_tibia`.
+#[must_use]
+pub fn channel_name(channel: Channel) -> &'static str {
+    match channel {
+        Channel::FlFemur => "fl_femur",
+        Channel::FlTibia => "fl_tibia",
+        Channel::FrFemur => "fr_femur",
+        Channel::FrTibia => "fr_tibia",
+        Channel::BrFemur => "br_femur",
+        Channel::BrTibia => "br_tibia",
+        Channel::BlFemur => "bl_femur",
+        Channel::BlTibia => "bl_tibia",
+    }
+}
+
+/// The physical stroke of a channel, mm.
+#[must_use]
+pub fn channel_stroke_mm(channel: Channel) -> f64 {
+    if channel.index() % 2 == 0 {
+        FEMUR_STROKE_MM
+    } else {
+        TIBIA_STROKE_MM
+    }
+}
+
+/// Ticks of angle `rad` for a joint with `zero` and `direction`, unclamped; `None` if not finite or
+/// too large for i32.
+fn raw_ticks(zero: i32, direction: Direction, rad: f64) -> Option<i32> {
+    let delta = units::rad_to_ticks(rad)?;
+    zero.checked_add(direction.sign().checked_mul(delta)?)
+}
+
+impl Calibration {
+    /// The nominal calibration of DyRET: the original convention (2048 ticks = 0 rad, direction +1,
+    /// IDs 0–11), joint limits ±1.57 rad (the robot description's), full actuator strokes, the
+    /// original geometry. What `calibration/dyret.json` holds until the robot is calibrated.
+    #[must_use]
+    pub fn nominal() -> Self {
+        let file = CalibrationFile {
+            format_version: FORMAT_VERSION,
+            note: "nominal: 2048 ticks = 0 rad, direction +1 (the original robot's convention, \
+                   not yet calibrated)"
+                .to_owned(),
+            joints: Joint::ALL
+                .iter()
+                .map(|&joint| JointCalibration {
+                    name: joint.name(),
+                    id: u8::try_from(joint.index()).unwrap_or(u8::MAX),
+                    model: ServoModel::for_kind(joint.kind),
+                    zero_offset_ticks: NOMINAL_ZERO_TICKS,
+                    direction: Direction::Positive,
+                    limits_rad: Limits {
+                        lower: -1.57,
+                        upper: 1.57,
+                    },
+                })
+                .collect(),
+            actuators: Channel::ALL
+                .iter()
+                .map(|&channel| ActuatorCalibration {
+                    name: channel_name(channel).to_owned(),
+                    limits_mm: Limits {
+                        lower: 0.0,
+                        upper: channel_stroke_mm(channel),
+                    },
+                })
+                .collect(),
+            geometry: Geometry::ORIGINAL,
+        };
+        match Self::from_file_data(file) {
+            Ok(calibration) => calibration,
+            // The nominal data is valid (a test checks it); this arm is never taken.
+            Err(_) => unreachable!("the nominal calibration is valid"),
+        }
+    }
+
+    /// Reads and validates a calibration file.
+    ///
+    /// # Errors
+    /// [`CalibrationError::Read`], [`CalibrationError::Parse`] (with the JSON path, line and column)
+    /// or [`CalibrationError::Invalid`] (every problem, each with its JSON path).
+    pub fn load(path: &Path) -> Result<Self, CalibrationError> {
+        let text = std::fs::read_to_string(path).map_err(|source| CalibrationError::Read {
+            file: path.to_owned(),
+            source,
+        })?;
+        Self::from_json_str(&text, path)
+    }
+
+    /// Parses and validates `text`; `file` names it in errors.
+    ///
+    /// # Errors
+    /// As [`Calibration::load`], except [`CalibrationError::Read`].
+    pub fn from_json_str(text: &str, file: &Path) -> Result<Self, CalibrationError> {
+        let data = parse_json(text, file)?;
+        Self::from_file_data(data).map_err(|problems| CalibrationError::Invalid {
+            file: file.to_owned(),
+            problems,
+        })
+    }
+
+    /// Validates file data.
+    ///
+    /// # Errors
+    /// Every problem found, each naming its JSON path.
+    pub fn from_file_data(data: CalibrationFile) -> Result<Self, Vec<FieldProblem>> {
+        let problems = validate(&data);
+        if !problems.is_empty() {
+            return Err(problems);
+        }
+        let joints: [JointCalibration; JOINT_COUNT] = data
+            .joints
+            .try_into()
+            .map_err(|_| vec![FieldProblem::new("joints", "expected 12 joints")])?;
+        let actuators: [ActuatorCalibration; CHANNELS] = data
+            .actuators
+            .try_into()
+            .map_err(|_| vec![FieldProblem::new("actuators", "expected 8 actuators")])?;
+        Ok(Self {
+            note: data.note,
+            joints,
+            actuators,
+            geometry: data.geometry,
+        })
+    }
+
+    /// The calibration as file data (for writing, or editing and re-validating).
+    #[must_use]
+    pub fn to_file_data(&self) -> CalibrationFile {
+        CalibrationFile {
+            format_version: FORMAT_VERSION,
+            note: self.note.clone(),
+            joints: self.joints.to_vec(),
+            actuators: self.actuators.to_vec(),
+            geometry: self.geometry,
+        }
+    }
+
+    /// The file's JSON text (pretty, with a trailing newline).
+    #[must_use]
+    pub fn to_json_string(&self) -> String {
+        let mut text = serde_json::to_string_pretty(&self.to_file_data())
+            .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+        text.push('\n');
+        text
+    }
+
+    /// Writes the calibration to `path` atomically: a temporary file in the same directory, synced,
+    /// then renamed over `path`. An existing file is first copied to `<path>.<unix seconds>.bak`,
+    /// whose path is returned.
+    ///
+    /// # Errors
+    /// [`CalibrationError::Write`] naming the file that could not be written.
+    pub fn save(&self, path: &Path) -> Result<Option<PathBuf>, CalibrationError> {
+        write_atomically(path, self.to_json_string().as_bytes())
+    }
+
+    /// The free-text note.
+    #[must_use]
+    pub fn note(&self) -> &str {
+        &self.note
+    }
+
+    /// Replaces the note (e.g. with who calibrated the robot and when).
+    pub fn set_note(&mut self, note: impl Into<String>) {
+        self.note = note.into();
+    }
+
+    /// One joint's calibration.
+    #[must_use]
+    pub fn joint(&self, joint: Joint) -> &JointCalibration {
+        &self.joints[joint.index()]
+    }
+
+    /// All joints in joint order.
+    #[must_use]
+    pub fn joints(&self) -> &[JointCalibration; JOINT_COUNT] {
+        &self.joints
+    }
+
+    /// One actuator channel's calibration.
+    #[must_use]
+    pub fn actuator(&self, channel: Channel) -> &ActuatorCalibration {
+        &self.actuators[channel.index()]
+    }
+
+    /// The geometry.
+    #[must_use]
+    pub fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+
+    /// The servo IDs in joint order.
+    #[must_use]
+    pub fn servo_ids(&self) -> [u8; JOINT_COUNT] {
+        std::array::from_fn(|i| self.joints[i].id)
+    }
+
+    /// A copy with new zero offsets (ticks, joint order), e.g. recorded by `dyret calibrate`.
+    ///
+    /// # Errors
+    /// The problems if the limits no longer fit the servo's range with the new offsets.
+    pub fn with_zero_offsets(
+        &self,
+        zero_ticks: [Ticks; JOINT_COUNT],
+    ) -> Result<Self, Vec<FieldProblem>> {
+        let mut data = self.to_file_data();
+        for (joint, zero) in data.joints.iter_mut().zip(zero_ticks) {
+            joint.zero_offset_ticks = zero.0;
+        }
+        Self::from_file_data(data)
+    }
+
+    /// The Goal Position for `joint` at `angle_rad`, clamped to the calibrated limits first.
+    ///
+    /// Any finite or infinite input gives ticks within the limits' ticks (±∞ and huge values clamp
+    /// to the nearer limit, with `clamped` set).
+    ///
+    /// # Errors
+    /// [`ConversionError::JointNaN`] for NaN: there is no nearest angle, so the caller holds the
+    /// previous goal.
+    pub fn rad_to_ticks(&self, joint: Joint, angle_rad: f64) -> Result<Goal, ConversionError> {
+        if angle_rad.is_nan() {
+            return Err(ConversionError::JointNaN { joint });
+        }
+        let j = &self.joints[joint.index()];
+        let (rad, clamped) = j.limits_rad.clamp(angle_rad);
+        // Validation proved the limits' ticks fit i32 and 0–4095; rounding is monotone, so this does
+        // too. The fallback is unreachable but keeps this free of panics.
+        let ticks = raw_ticks(j.zero_offset_ticks, j.direction, rad)
+            .ok_or(ConversionError::JointNaN { joint })?;
+        Ok(Goal {
+            ticks: Ticks(ticks.clamp(0, MAX_TICKS)),
+            clamped,
+        })
+    }
+
+    /// Goals for all 12 joints (joint order).
+    ///
+    /// # Errors
+    /// The first NaN angle.
+    pub fn goals(
+        &self,
+        angles_rad: &[f64; JOINT_COUNT],
+    ) -> Result<[Goal; JOINT_COUNT], ConversionError> {
+        let mut goals = [Goal {
+            ticks: Ticks(0),
+            clamped: false,
+        }; JOINT_COUNT];
+        for (i, (goal, &rad)) in goals.iter_mut().zip(angles_rad).enumerate() {
+            *goal = self.rad_to_ticks(Joint::ALL[i], rad)?;
+        }
+        Ok(goals)
+    }
+
+    /// The joint angle of a raw position reading, rad. Not clamped: readings report where the
+    /// joint really is, inside the limits or not.
+    #[must_use]
+    pub fn ticks_to_rad(&self, joint: Joint, ticks: Ticks) -> f64 {
+        let j = &self.joints[joint.index()];
+        let delta = ticks.0.saturating_sub(j.zero_offset_ticks);
+        units::ticks_to_rad(delta.saturating_mul(j.direction.sign()))
+    }
+
+    /// The limits of `joint` in ticks, `(min, max)` (the lower limit is the max for direction −1).
+    #[must_use]
+    pub fn limits_ticks(&self, joint: Joint) -> (Ticks, Ticks) {
+        let j = &self.joints[joint.index()];
+        let a = raw_ticks(j.zero_offset_ticks, j.direction, j.limits_rad.lower).unwrap_or(0);
+        let b = raw_ticks(j.zero_offset_ticks, j.direction, j.limits_rad.upper).unwrap_or(0);
+        (Ticks(a.min(b)), Ticks(a.max(b)))
+    }
+
+    /// True if `angle_rad` is within the joint's limits.
+    #[must_use]
+    pub fn within_limits(&self, joint: Joint, angle_rad: f64) -> bool {
+        let l = self.joints[joint.index()].limits_rad;
+        (l.lower..=l.upper).contains(&angle_rad)
+    }
+
+    /// The Goal Length for `channel` at `length_mm`, clamped to the calibrated limits first.
+    ///
+    /// # Errors
+    /// [`ConversionError::LengthNaN`] for NaN.
+    pub fn length_goal(
+        &self,
+        channel: Channel,
+        length_mm: f64,
+    ) -> Result<LengthGoal, ConversionError> {
+        if length_mm.is_nan() {
+            return Err(ConversionError::LengthNaN {
+                channel: channel.index(),
+            });
+        }
+        let (mm, clamped) = self.actuators[channel.index()].limits_mm.clamp(length_mm);
+        // Limits are validated within 0–95 mm, which fits i16 in 0.01 mm.
+        let raw = units::mm_to_length_raw(mm).ok_or(ConversionError::LengthNaN {
+            channel: channel.index(),
+        })?;
+        Ok(LengthGoal {
+            raw,
+            length_mm: mm,
+            clamped,
+        })
+    }
+}
+
+/// JSON → file data, with the path, line and column of the first error.
+fn parse_json(text: &str, file: &Path) -> Result<CalibrationFile, CalibrationError> {
+    let mut deserializer = serde_json::Deserializer::from_str(text);
+    let parse_error = |path: String, e: &serde_json::Error| {
+        let full = e.to_string();
+        // serde_json appends " at line L column C"; the location goes in front instead.
+        let message = match full.rfind(" at line ") {
+            Some(i) => full[..i].to_owned(),
+            None => full,
+        };
+        let message = if e.is_syntax() || e.is_eof() {
+            format!("not valid JSON: {message}")
+        } else {
+            message
+        };
+        let field = missing_field_path(&path, &message).unwrap_or(path);
+        CalibrationError::Parse {
+            file: file.to_owned(),
+            problem: FieldProblem {
+                field,
+                at: (e.line() > 0).then_some(crate::config::LineCol {
+                    line: e.line(),
+                    column: e.column(),
+                }),
+                message,
+            },
+        }
+    };
+    let data: CalibrationFile =
+        serde_path_to_error::deserialize(&mut deserializer).map_err(|e| {
+            let path = format_path(e.path());
+            parse_error(path, e.inner())
+        })?;
+    deserializer
+        .end()
+        .map_err(|e| parse_error(String::new(), &e))?;
+    Ok(data)
+}
+
+/// Every problem of `data`, each naming its JSON path.
+fn validate(data: &CalibrationFile) -> Vec<FieldProblem> {
+    let mut p = Vec::new();
+    let mut add = |field: String, message: String| p.push(FieldProblem::new(field, message));
+    if data.format_version != FORMAT_VERSION {
+        add(
+            "format_version".into(),
+            format!("expected {FORMAT_VERSION}, found {}", data.format_version),
+        );
+    }
+    if data.joints.len() != JOINT_COUNT {
+        add(
+            "joints".into(),
+            format!(
+                "expected {JOINT_COUNT} joints (FL, FR, BR, BL × coxa, femur, tibia), found {}",
+                data.joints.len()
+            ),
+        );
+    }
+    for (i, (j, joint)) in data.joints.iter().zip(Joint::ALL).enumerate() {
+        let at = |field: &str| format!("joints[{i}].{field}");
+        let expected_name = joint.name();
+        if j.name != expected_name {
+            add(
+                at("name"),
+                format!(
+                    "expected \"{expected_name}\" (joints are in the order FL, FR, BR, BL × coxa, femur, tibia), found {:?}",
+                    j.name
+                ),
+            );
+        }
+        if j.id > crate::config::MAX_DYNAMIXEL_ID {
+            add(at("id"), format!("expected an ID 0–252, found {}", j.id));
+        } else if let Some(k) = data.joints[..i].iter().position(|other| other.id == j.id) {
+            add(
+                at("id"),
+                format!("ID {} is already used by joints[{k}]", j.id),
+            );
+        }
+        let expected_model = ServoModel::for_kind(joint.kind);
+        if j.model != expected_model {
+            add(
+                at("model"),
+                format!(
+                    "expected \"{}\" for a {} joint, found \"{}\"",
+                    expected_model.name(),
+                    joint.kind.name(),
+                    j.model.name()
+                ),
+            );
+        }
+        let zero_ok = (0..=MAX_TICKS).contains(&j.zero_offset_ticks);
+        if !zero_ok {
+            add(
+                at("zero_offset_ticks"),
+                format!(
+                    "expected 0–{MAX_TICKS} ticks, found {}",
+                    j.zero_offset_ticks
+                ),
+            );
+        }
+        let l = j.limits_rad;
+        let mut limits_ok = true;
+        for (name, v) in [("lower", l.lower), ("upper", l.upper)] {
+            if !v.is_finite() {
+                add(
+                    at(&format!("limits_rad.{name}")),
+                    format!("expected a finite angle in rad, found {v}"),
+                );
+                limits_ok = false;
+            }
+        }
+        if limits_ok && l.lower >= l.upper {
+            add(
+                at("limits_rad.lower"),
+                format!(
+                    "must be below limits_rad.upper ({} rad), found {}",
+                    l.upper, l.lower
+                ),
+            );
+            limits_ok = false;
+        }
+        if limits_ok && zero_ok {
+            for (name, v) in [("lower", l.lower), ("upper", l.upper)] {
+                let ticks = raw_ticks(j.zero_offset_ticks, j.direction, v);
+                if !ticks.is_some_and(|t| (0..=MAX_TICKS).contains(&t)) {
+                    add(
+                        at(&format!("limits_rad.{name}")),
+                        format!(
+                            "{v} rad is {} with zero_offset_ticks {} and direction {}: outside the servo's 0–{MAX_TICKS}",
+                            ticks.map_or_else(|| "beyond i32".to_owned(), |t| format!("{t} ticks")),
+                            j.zero_offset_ticks,
+                            j.direction.sign()
+                        ),
+                    );
+                }
+            }
+        }
+    }
+    if data.actuators.len() != CHANNELS {
+        add(
+            "actuators".into(),
+            format!(
+                "expected {CHANNELS} actuator channels (fl_femur, fl_tibia, … bl_tibia), found {}",
+                data.actuators.len()
+            ),
+        );
+    }
+    for (i, (a, channel)) in data.actuators.iter().zip(Channel::ALL).enumerate() {
+        let at = |field: &str| format!("actuators[{i}].{field}");
+        let expected = channel_name(channel);
+        if a.name != expected {
+            add(
+                at("name"),
+                format!(
+                    "expected \"{expected}\" (the board's channel order), found {:?}",
+                    a.name
+                ),
+            );
+        }
+        let stroke = channel_stroke_mm(channel);
+        let l = a.limits_mm;
+        let mut ok = true;
+        for (name, v) in [("lower", l.lower), ("upper", l.upper)] {
+            if !(0.0..=stroke).contains(&v) {
+                add(
+                    at(&format!("limits_mm.{name}")),
+                    format!("expected 0–{stroke} mm (the {expected} stroke), found {v}"),
+                );
+                ok = false;
+            }
+        }
+        if ok && l.lower >= l.upper {
+            add(
+                at("limits_mm.lower"),
+                format!(
+                    "must be below limits_mm.upper ({} mm), found {}",
+                    l.upper, l.lower
+                ),
+            );
+        }
+    }
+    let g = &data.geometry;
+    for (name, v) in [
+        ("coxa_mm", g.coxa_mm),
+        ("femur_mm", g.femur_mm),
+        ("tibia_mm", g.tibia_mm),
+    ] {
+        if !(v.is_finite() && v > 0.0 && v <= 1000.0) {
+            add(
+                format!("geometry.{name}"),
+                format!("expected a length of more than 0 and at most 1000 mm, found {v}"),
+            );
+        }
+    }
+    for (name, v) in [
+        ("foot_outward_mm", g.foot_outward_mm),
+        ("rear_foot_back_mm", g.rear_foot_back_mm),
+    ] {
+        if !(v.is_finite() && v.abs() <= 500.0) {
+            add(
+                format!("geometry.{name}"),
+                format!("expected −500–500 mm, found {v}"),
+            );
+        }
+    }
+    if !(g.ground_base_z_mm.is_finite() && g.ground_base_z_mm < 0.0 && g.ground_base_z_mm > -1000.0)
+    {
+        add(
+            "geometry.ground_base_z_mm".into(),
+            format!("expected a negative height above −1000 mm (the ground is below the coxa), found {}", g.ground_base_z_mm),
+        );
+    }
+    if !(g.ground_drop_per_extension_mm.is_finite()
+        && (0.0..=2.0).contains(&g.ground_drop_per_extension_mm))
+    {
+        add(
+            "geometry.ground_drop_per_extension_mm".into(),
+            format!(
+                "expected 0–2 mm per mm, found {}",
+                g.ground_drop_per_extension_mm
+            ),
+        );
+    }
+    p
+}
+
+/// Writes `bytes` to `path` through a synced temporary file and a rename, copying an existing file
+/// to a timestamped backup first. Returns the backup's path.
+pub(crate) fn write_atomically(
+    path: &Path,
+    bytes: &[u8],
+) -> Result<Option<PathBuf>, CalibrationError> {
+    let write_error = |file: &Path| {
+        let file = file.to_owned();
+        move |source| CalibrationError::Write { file, source }
+    };
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
+        _ => PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "calibration.json".to_owned());
+    let backup = if path.exists() {
+        let secs = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        let mut backup = dir.join(format!("{name}.{secs}.bak"));
+        let mut n = 1;
+        while backup.exists() {
+            backup = dir.join(format!("{name}.{secs}-{n}.bak"));
+            n += 1;
+        }
+        std::fs::copy(path, &backup).map_err(write_error(&backup))?;
+        Some(backup)
+    } else {
+        None
+    };
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()
+    })();
+    if let Err(source) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(CalibrationError::Write { file: tmp, source });
+    }
+    if let Err(source) = std::fs::rename(&tmp, path) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(CalibrationError::Write {
+            file: path.to_owned(),
+            source,
+        });
+    }
+    // Make the rename durable; not every filesystem lets a directory be synced, so this is best effort.
+    if let Ok(d) = std::fs::File::open(&dir) {
+        let _ = d.sync_all();
+    }
+    Ok(backup)
+}
+
+#[cfg(test)]
+mod tests;
