@@ -110,6 +110,15 @@ impl Notifier {
         self.notify("STOPPING=1")
     }
 
+    /// `EXTEND_TIMEOUT_USEC=…`: start-up (or shutdown) needs `by` more from now, e.g. while the
+    /// actuators home.
+    ///
+    /// # Errors
+    /// As [`Notifier::notify`].
+    pub fn extend_timeout(&self, by: Duration) -> Result<(), NotifyError> {
+        self.notify(&format!("EXTEND_TIMEOUT_USEC={}", by.as_micros()))
+    }
+
     /// `STATUS=…`: one line shown by `systemctl status` (newlines become spaces).
     ///
     /// # Errors
@@ -172,6 +181,8 @@ mod tests {
         assert_eq!(receive(&systemd), "WATCHDOG=1");
         notifier.status("walking\ngait 3").expect("sent");
         assert_eq!(receive(&systemd), "STATUS=walking gait 3");
+        notifier.extend_timeout(Duration::from_secs(90)).expect("sent");
+        assert_eq!(receive(&systemd), "EXTEND_TIMEOUT_USEC=90000000");
         notifier.stopping().expect("sent");
         assert_eq!(receive(&systemd), "STOPPING=1");
     }
