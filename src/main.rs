@@ -18,6 +18,11 @@ enum Command {
     /// Decode captured bus bytes (hex or raw, on stdin) into JSON lines: one per packet, one per
     /// dropped span.
     Decode(cli::decode::DecodeArgs),
+    /// Check or show the daemon's configuration (TOML) and its calibration file.
+    Config(cli::config::ConfigArgs),
+    /// Record the joints' zero offsets with torque off and write the calibration file
+    /// (not yet connected to the servo bus).
+    Calibrate(cli::calibrate::CalibrateArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -28,5 +33,7 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Command::Decode(args) => cli::decode::run(&args),
+        Command::Config(args) => cli::config::run(&args),
+        Command::Calibrate(args) => cli::calibrate::run(&args),
     }
 }

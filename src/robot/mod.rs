@@ -3,6 +3,7 @@
 //! Joint order everywhere (servo IDs, arrays of targets, the calibration file): legs FL, FR, BR, BL,
 //! each coxa, femur, tibia — index `3 · leg + kind`, the servo IDs 0–11 of the default wiring.
 
+pub mod calibrate;
 pub mod calibration;
 
 pub use calibration::{Calibration, CalibrationError, ConversionError, Goal, LengthGoal, Ticks};
