@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use dyret::config::{DaemonConfig, DEFAULT_CONFIG_PATH};
-use dyret::robot::Calibration;
+use dyret::robot::{Calibration, CalibrationError};
 
 /// Arguments of `dyret config`.
 #[derive(clap::Args, Debug)]
@@ -41,15 +41,12 @@ pub fn run(args: &ConfigArgs) -> anyhow::Result<()> {
                 .clone()
                 .unwrap_or_else(|| config.paths.calibration_file.clone());
             let calibration = Calibration::load(&calibration_file)?;
-            let ids = calibration.servo_ids();
-            anyhow::ensure!(
-                ids[..] == config.servo_bus.servo_ids[..],
-                "{}: servo IDs {:?} differ from servo_bus.servo_ids {:?} in {}",
-                calibration_file.display(),
-                ids,
-                config.servo_bus.servo_ids,
-                file.display()
-            );
+            calibration
+                .check_servo_ids(&config.servo_bus.servo_ids)
+                .map_err(|problems| CalibrationError::Invalid {
+                    file: calibration_file.clone(),
+                    problems,
+                })?;
             println!("{}: ok", file.display());
             println!("{}: ok", calibration_file.display());
             Ok(())

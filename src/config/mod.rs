@@ -350,6 +350,43 @@ impl DaemonConfig {
         Ok(config)
     }
 
+    /// The configuration for `dyret daemon`: the file given with `--config` (which must exist), else
+    /// [`DEFAULT_CONFIG_PATH`] if it exists, else the built-in defaults. Returns the file used, or
+    /// `None` for the defaults (which the daemon should log).
+    ///
+    /// # Errors
+    /// As [`DaemonConfig::load`].
+    pub fn load_or_default(
+        explicit: Option<&Path>,
+    ) -> Result<(Self, Option<PathBuf>), ConfigError> {
+        let path = match explicit {
+            Some(path) => path,
+            None if Path::new(DEFAULT_CONFIG_PATH).exists() => Path::new(DEFAULT_CONFIG_PATH),
+            None => return Ok((Self::default(), None)),
+        };
+        Ok((Self::load(path)?, Some(path.to_owned())))
+    }
+
+    /// Replaces the socket and state directory (`dyret daemon --socket`, `--state-dir`) and
+    /// validates again.
+    ///
+    /// # Errors
+    /// The problems, naming `paths.socket` / `paths.state_dir`.
+    pub fn with_overrides(
+        mut self,
+        socket: Option<PathBuf>,
+        state_dir: Option<PathBuf>,
+    ) -> Result<Self, Vec<FieldProblem>> {
+        if let Some(socket) = socket {
+            self.paths.socket = socket;
+        }
+        if let Some(state_dir) = state_dir {
+            self.paths.state_dir = state_dir;
+        }
+        self.validate()?;
+        Ok(self)
+    }
+
     /// Parses and validates `text`; `file` is the name used in errors. Paths are left as written.
     ///
     /// # Errors

@@ -383,3 +383,25 @@ fn garbage_never_panics() {
         assert!(parse_str(text).is_err(), "{text:?}");
     }
 }
+
+#[test]
+fn explicit_config_must_exist_and_overrides_are_validated() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let missing = dir.path().join("none.toml");
+    assert!(matches!(
+        DaemonConfig::load_or_default(Some(&missing)),
+        Err(ConfigError::Read { .. })
+    ));
+    let path = dir.path().join("dyret.toml");
+    std::fs::write(&path, EXAMPLE).expect("write");
+    let (config, source) = DaemonConfig::load_or_default(Some(&path)).expect("loads");
+    assert_eq!(source.as_deref(), Some(path.as_path()));
+    let config = config
+        .with_overrides(Some("/tmp/d.sock".into()), None)
+        .expect("valid");
+    assert_eq!(config.paths.socket, PathBuf::from("/tmp/d.sock"));
+    let problems = config
+        .with_overrides(None, Some(PathBuf::new()))
+        .expect_err("empty");
+    assert_eq!(problems[0].field, "paths.state_dir");
+}

@@ -181,7 +181,9 @@ mod tests {
         assert_eq!(receive(&systemd), "WATCHDOG=1");
         notifier.status("walking\ngait 3").expect("sent");
         assert_eq!(receive(&systemd), "STATUS=walking gait 3");
-        notifier.extend_timeout(Duration::from_secs(90)).expect("sent");
+        notifier
+            .extend_timeout(Duration::from_secs(90))
+            .expect("sent");
         assert_eq!(receive(&systemd), "EXTEND_TIMEOUT_USEC=90000000");
         notifier.stopping().expect("sent");
         assert_eq!(receive(&systemd), "STOPPING=1");

@@ -381,16 +381,16 @@ impl Calibration {
     /// original geometry. What `calibration/dyret.json` holds until the robot is calibrated.
     #[must_use]
     pub fn nominal() -> Self {
-        let file = CalibrationFile {
-            format_version: FORMAT_VERSION,
+        // Built directly (a test checks that it passes validation), so there is no error to handle.
+        Self {
             note: "nominal: 2048 ticks = 0 rad, direction +1 (the original robot's convention, \
                    not yet calibrated)"
                 .to_owned(),
-            joints: Joint::ALL
-                .iter()
-                .map(|&joint| JointCalibration {
+            joints: std::array::from_fn(|i| {
+                let joint = Joint::ALL[i];
+                JointCalibration {
                     name: joint.name(),
-                    id: u8::try_from(joint.index()).unwrap_or(u8::MAX),
+                    id: u8::try_from(i).unwrap_or(u8::MAX),
                     model: ServoModel::for_kind(joint.kind),
                     zero_offset_ticks: NOMINAL_ZERO_TICKS,
                     direction: Direction::Positive,
@@ -398,24 +398,19 @@ impl Calibration {
                         lower: -1.57,
                         upper: 1.57,
                     },
-                })
-                .collect(),
-            actuators: Channel::ALL
-                .iter()
-                .map(|&channel| ActuatorCalibration {
+                }
+            }),
+            actuators: std::array::from_fn(|c| {
+                let channel = Channel::ALL[c];
+                ActuatorCalibration {
                     name: channel_name(channel).to_owned(),
                     limits_mm: Limits {
                         lower: 0.0,
                         upper: channel_stroke_mm(channel),
                     },
-                })
-                .collect(),
+                }
+            }),
             geometry: Geometry::ORIGINAL,
-        };
-        match Self::from_file_data(file) {
-            Ok(calibration) => calibration,
-            // The nominal data is valid (a test checks it); this arm is never taken.
-            Err(_) => unreachable!("the nominal calibration is valid"),
         }
     }
 
@@ -482,12 +477,13 @@ impl Calibration {
     }
 
     /// The file's JSON text (pretty, with a trailing newline).
-    #[must_use]
-    pub fn to_json_string(&self) -> String {
-        let mut text = serde_json::to_string_pretty(&self.to_file_data())
-            .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+    ///
+    /// # Errors
+    /// Only if serde_json fails on plain data, which it does not for these types.
+    pub fn to_json_string(&self) -> Result<String, serde_json::Error> {
+        let mut text = serde_json::to_string_pretty(&self.to_file_data())?;
         text.push('\n');
-        text
+        Ok(text)
     }
 
     /// Writes the calibration to `path` atomically: a temporary file in the same directory, synced,
@@ -497,7 +493,11 @@ impl Calibration {
     /// # Errors
     /// [`CalibrationError::Write`] naming the file that could not be written.
     pub fn save(&self, path: &Path) -> Result<Option<PathBuf>, CalibrationError> {
-        write_atomically(path, self.to_json_string().as_bytes())
+        let text = self.to_json_string().map_err(|e| CalibrationError::Write {
+            file: path.to_owned(),
+            source: std::io::Error::other(e),
+        })?;
+        write_atomically(path, text.as_bytes())
     }
 
     /// The free-text note.
@@ -539,6 +539,37 @@ impl Calibration {
     #[must_use]
     pub fn servo_ids(&self) -> [u8; JOINT_COUNT] {
         std::array::from_fn(|i| self.joints[i].id)
+    }
+
+    /// Checks that the calibration's servo IDs are the configuration's `servo_bus.servo_ids` (both
+    /// in joint order); the daemon refuses to start otherwise.
+    ///
+    /// # Errors
+    /// One problem per joint whose ID differs, naming `joints[i].id`.
+    pub fn check_servo_ids(&self, config_ids: &[u8]) -> Result<(), Vec<FieldProblem>> {
+        let mut problems = Vec::new();
+        if config_ids.len() != JOINT_COUNT {
+            problems.push(FieldProblem::new(
+                "joints",
+                format!(
+                    "the configuration lists {} servo IDs, the calibration 12",
+                    config_ids.len()
+                ),
+            ));
+        }
+        for (i, (j, &id)) in self.joints.iter().zip(config_ids).enumerate() {
+            if j.id != id {
+                problems.push(FieldProblem::new(
+                    format!("joints[{i}].id"),
+                    format!("{} has ID {} here but {id} in servo_bus.servo_ids[{i}] of the configuration", j.name, j.id),
+                ));
+            }
+        }
+        if problems.is_empty() {
+            Ok(())
+        } else {
+            Err(problems)
+        }
     }
 
     /// A copy with new zero offsets (ticks, joint order), e.g. recorded by `dyret calibrate`.

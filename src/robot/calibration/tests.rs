@@ -7,7 +7,7 @@ const FILE: &str = "calibration/dyret.json";
 const REPO_FILE: &str = include_str!("../../../calibration/dyret.json");
 
 fn nominal_json() -> String {
-    Calibration::nominal().to_json_string()
+    Calibration::nominal().to_json_string().expect("serialises")
 }
 
 fn parse(text: &str) -> Result<Calibration, CalibrationError> {
@@ -44,6 +44,33 @@ fn nominal_is_valid_and_round_trips_through_json() {
     );
     assert_eq!(nominal.ticks_to_rad(fl_coxa, Ticks(2048)), 0.0);
     assert_eq!(nominal.limits_ticks(fl_coxa), (Ticks(1025), Ticks(3071)));
+}
+
+#[test]
+fn nominal_passes_validation() {
+    let nominal = Calibration::nominal();
+    assert_eq!(
+        Calibration::from_file_data(nominal.to_file_data()),
+        Ok(nominal)
+    );
+}
+
+#[test]
+fn servo_ids_are_checked_against_the_configuration() {
+    let c = Calibration::nominal();
+    let ids: Vec<u8> = (0..12).collect();
+    assert_eq!(c.check_servo_ids(&ids), Ok(()));
+    let mut swapped = ids.clone();
+    swapped.swap(3, 4);
+    let problems = c.check_servo_ids(&swapped).expect_err("differs");
+    let fields: Vec<_> = problems.iter().map(|p| p.field.as_str()).collect();
+    assert_eq!(fields, ["joints[3].id", "joints[4].id"]);
+    assert!(
+        problems[0].message.contains("fr_coxa has ID 3 here but 4"),
+        "{}",
+        problems[0].message
+    );
+    assert!(c.check_servo_ids(&ids[..11]).is_err());
 }
 
 #[test]
