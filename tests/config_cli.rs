@@ -72,3 +72,16 @@ fn show_prints_the_defaults_as_toml() {
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.contains("loop_rate_hz = 100"), "{stdout}");
 }
+
+#[test]
+fn calibrate_says_it_is_not_connected_and_touches_nothing() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("dyret.json");
+    let (code, _, stderr) = run(&["calibrate", "--output", out.to_str().expect("utf-8")]);
+    assert_ne!(code, 0);
+    assert!(
+        stderr.contains("not connected to the servo bus"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+}

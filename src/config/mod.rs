@@ -219,6 +219,19 @@ pub struct PerJointKind<T> {
     pub tibia: T,
 }
 
+impl<T: Copy> PerJointKind<T> {
+    /// The value for `kind`.
+    #[must_use]
+    pub fn get(&self, kind: crate::robot::JointKind) -> T {
+        use crate::robot::JointKind;
+        match kind {
+            JointKind::Coxa => self.coxa,
+            JointKind::Femur => self.femur,
+            JointKind::Tibia => self.tibia,
+        }
+    }
+}
+
 /// Servo control-table settings the daemon writes at start-up.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -50,6 +50,9 @@ fn defaults_are_valid_and_as_specified() {
     assert_eq!(c.servo_settings.return_delay_raw(), 0);
     assert_eq!(c.servo_settings.position_p_gain.coxa, 1024);
     assert_eq!(c.servo_settings.position_p_gain.femur, 844);
+    use crate::robot::JointKind;
+    assert_eq!(c.servo_settings.position_p_gain.get(JointKind::Coxa), 1024);
+    assert_eq!(c.servo_settings.position_p_gain.get(JointKind::Tibia), 844);
 }
 
 #[test]

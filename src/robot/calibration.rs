@@ -638,6 +638,12 @@ impl Calibration {
         units::ticks_to_rad(delta.saturating_mul(j.direction.sign()))
     }
 
+    /// The joint angles of 12 raw position readings (joint order), rad.
+    #[must_use]
+    pub fn angles_rad(&self, ticks: &[Ticks; JOINT_COUNT]) -> [f64; JOINT_COUNT] {
+        std::array::from_fn(|i| self.ticks_to_rad(Joint::ALL[i], ticks[i]))
+    }
+
     /// The limits of `joint` in ticks, `(min, max)` (the lower limit is the max for direction −1).
     #[must_use]
     pub fn limits_ticks(&self, joint: Joint) -> (Ticks, Ticks) {

@@ -44,6 +44,14 @@ fn nominal_is_valid_and_round_trips_through_json() {
     );
     assert_eq!(nominal.ticks_to_rad(fl_coxa, Ticks(2048)), 0.0);
     assert_eq!(nominal.limits_ticks(fl_coxa), (Ticks(1025), Ticks(3071)));
+    let angles = [
+        0.1, -0.2, 0.3, 0.0, 1.0, -1.0, 0.5, 1.5, -1.5, 0.01, 0.7, -0.7,
+    ];
+    let goals = nominal.goals(&angles).expect("no NaN");
+    let back = nominal.angles_rad(&goals.map(|g| g.ticks));
+    for (a, b) in angles.iter().zip(back) {
+        assert!((a - b).abs() <= std::f64::consts::PI / 4096.0, "{a} vs {b}");
+    }
 }
 
 #[test]
