@@ -7,5 +7,6 @@ pub mod config;
 pub mod daemon;
 pub mod decode;
 pub mod evolution;
+pub mod gait;
 pub mod robot;
 pub mod transport;

@@ -23,6 +23,8 @@ enum Command {
     /// Record the joints' zero offsets with torque off and write the calibration file
     /// (not yet connected to the servo bus).
     Calibrate(cli::calibrate::CalibrateArgs),
+    /// Inspect the gait controller: phenotypes, parameter ranges, side-view drawings.
+    Gait(cli::gait::GaitArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -35,5 +37,6 @@ fn main() -> anyhow::Result<()> {
         Command::Decode(args) => cli::decode::run(&args),
         Command::Config(args) => cli::config::run(&args),
         Command::Calibrate(args) => cli::calibrate::run(&args),
+        Command::Gait(args) => cli::gait::run(args),
     }
 }

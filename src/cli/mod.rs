@@ -3,3 +3,4 @@
 pub mod calibrate;
 pub mod config;
 pub mod decode;
+pub mod gait;

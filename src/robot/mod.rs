@@ -13,43 +13,17 @@ use std::fmt;
 /// Number of servo joints.
 pub const JOINT_COUNT: usize = 12;
 
-/// One leg, in the robot's order.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Leg {
-    /// Front left.
-    FrontLeft,
-    /// Front right.
-    FrontRight,
-    /// Back right.
-    BackRight,
-    /// Back left.
-    BackLeft,
-}
+/// The legs, in the robot's order (shared with the gait).
+pub use crate::gait::Leg;
 
-impl Leg {
-    /// All legs in order.
-    pub const ALL: [Leg; 4] = [
-        Leg::FrontLeft,
-        Leg::FrontRight,
-        Leg::BackRight,
-        Leg::BackLeft,
-    ];
-
-    /// Index 0–3.
-    #[must_use]
-    pub const fn index(self) -> usize {
-        self as usize
-    }
-
-    /// Short lower-case name: `fl`, `fr`, `br`, `bl`.
-    #[must_use]
-    pub const fn short_name(self) -> &'static str {
-        match self {
-            Leg::FrontLeft => "fl",
-            Leg::FrontRight => "fr",
-            Leg::BackRight => "br",
-            Leg::BackLeft => "bl",
-        }
+/// Short lower-case name of a leg as used in joint names: `fl`, `fr`, `br`, `bl`.
+#[must_use]
+pub fn leg_short_name(leg: Leg) -> &'static str {
+    match leg {
+        Leg::FrontLeft => "fl",
+        Leg::FrontRight => "fr",
+        Leg::BackRight => "br",
+        Leg::BackLeft => "bl",
     }
 }
 
@@ -118,20 +92,20 @@ impl Joint {
 
     /// Index 0–11 (`3 · leg + kind`).
     #[must_use]
-    pub const fn index(self) -> usize {
+    pub fn index(self) -> usize {
         self.leg.index() * 3 + self.kind as usize
     }
 
     /// The name used in the calibration file and in messages, e.g. `fl_coxa`.
     #[must_use]
     pub fn name(self) -> String {
-        format!("{}_{}", self.leg.short_name(), self.kind.name())
+        format!("{}_{}", leg_short_name(self.leg), self.kind.name())
     }
 }
 
 impl fmt::Display for Joint {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}_{}", self.leg.short_name(), self.kind.name())
+        write!(f, "{}_{}", leg_short_name(self.leg), self.kind.name())
     }
 }
 
@@ -150,5 +124,6 @@ mod tests {
         assert_eq!(Joint::ALL[4].name(), "fr_femur");
         assert_eq!(Joint::ALL[8].to_string(), "br_tibia");
         assert_eq!(Joint::ALL[9].name(), "bl_coxa");
+        assert_eq!(JOINT_COUNT, crate::gait::JOINTS);
     }
 }

@@ -91,6 +91,22 @@ fn repository_file_is_valid_and_uses_the_gait_geometry() {
 }
 
 #[test]
+fn original_geometry_is_what_the_gait_uses() {
+    use crate::gait::{generator, ik};
+    let g = Geometry::ORIGINAL;
+    assert_eq!(g.coxa_mm, ik::COXA_MM);
+    assert_eq!(g.femur_mm, ik::FEMUR_BASE_MM);
+    assert_eq!(g.tibia_mm, ik::TIBIA_BASE_MM);
+    assert_eq!(g.foot_outward_mm, generator::FOOT_OUTWARD_MM);
+    assert_eq!(g.rear_foot_back_mm, generator::REAR_FOOT_BACK_MM);
+    assert_eq!(g.ground_base_z_mm, generator::GROUND_BASE_Z_MM);
+    assert_eq!(
+        g.ground_drop_per_extension_mm,
+        generator::GROUND_PER_EXTENSION
+    );
+}
+
+#[test]
 fn direction_and_offset_apply() {
     let c = parse(&edited(|v| {
         v["joints"][4]["direction"] = (-1).into();
