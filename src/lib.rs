@@ -3,7 +3,10 @@
 //! See the README for the layout; each module holds one layer of the stack.
 #![forbid(unsafe_code)]
 
+pub mod config;
+pub mod daemon;
 pub mod decode;
 pub mod evolution;
 pub mod gait;
+pub mod robot;
 pub mod transport;

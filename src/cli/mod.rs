@@ -1,4 +1,6 @@
 //! One module per `dyret` subcommand: argument structs (clap) and the glue that runs them.
 
+pub mod calibrate;
+pub mod config;
 pub mod decode;
 pub mod gait;
