@@ -65,6 +65,15 @@ impl SerialTransport {
         })
     }
 
+    /// Change the line rate of the open port (devices whose rate is switched at run time, e.g. the MTi).
+    pub fn set_baud_rate(&mut self, baud_rate: u32) -> Result<(), TransportError> {
+        self.port
+            .set_baud_rate(baud_rate)
+            .map_err(|e| open_error(&self.device, e))?;
+        self.baud_rate = baud_rate;
+        Ok(())
+    }
+
     fn io_error(&self, source: std::io::Error) -> TransportError {
         TransportError::Io {
             device: self.device.clone(),
