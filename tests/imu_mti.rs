@@ -1,5 +1,7 @@
-//! The MTi-30 driver against the emulated MTi-30, connected by two simulated UART lines in simulated
-//! time (a small in-test Transport; the mock bus's IMU port replaces it once it exists).
+//! The MTi-30 driver against the emulated MTi-30 in simulated time, through two rigs: the IMU port of
+//! the mock robot ([`SimRobot::imu_port`], the device polled at every 1 ms plant step) and a small
+//! in-test link ([`SimLink`]: the device alone on two [`Line`]s, polled exactly at its events, with a
+//! host baud rate that can be switched, which the robot's port cannot). Most tests run on both.
 
 use std::time::Duration;
 
@@ -11,9 +13,116 @@ use dyret_firmware_protocol::xbus::{
     CoordinateFrame, DataType, ErrorCode, OutputConfiguration, OutputSetting, Precision,
 };
 use dyret_sim::clock::SimTime;
-use dyret_sim::devices::mti::{xdi_with, EmulatedMti, MtiConfig, MtiState};
-use dyret_sim::plant::{ImuReading, GRAVITY_M_S2};
+use dyret_sim::devices::mti::{xdi_with, EmulatedMti, MtiConfig, MtiHandle, MtiState};
+use dyret_sim::plant::{ImuReading, SimplePlant, GRAVITY_M_S2};
 use dyret_sim::wire::Line;
+use dyret_sim::{Fault, SimConfig, SimPort, SimRobot};
+
+/// What the tests need from a simulated IMU line besides [`Transport`].
+trait Rig: Transport + Sized {
+    /// A rig whose device (configured by `cfg`) powers up at t = 0.
+    fn new(cfg: MtiConfig) -> Self;
+    /// Run the simulation for `d` without reading.
+    fn advance(&mut self, d: Duration);
+    /// Act on the emulated device.
+    fn mti<R>(&mut self, f: impl FnOnce(&mut EmulatedMti) -> R) -> R;
+    /// Simulated time now.
+    fn sim_now(&self) -> SimTime;
+    /// Bytes the host has written.
+    fn written(&self) -> usize;
+}
+
+/// The mock robot's IMU port (plus a handle on its MTi and a byte count).
+struct RobotRig {
+    robot: SimRobot,
+    port: SimPort,
+    mti: MtiHandle,
+    written: usize,
+}
+
+impl Rig for RobotRig {
+    fn new(cfg: MtiConfig) -> Self {
+        let config = SimConfig {
+            imu_baud_rate: cfg.baud_bps,
+            ..SimConfig::default()
+        };
+        let (robot, mti) = SimRobot::dyret_with_mti(SimplePlant::new(), config, cfg);
+        let port = robot.imu_port();
+        Self {
+            robot,
+            port,
+            mti,
+            written: 0,
+        }
+    }
+    fn advance(&mut self, d: Duration) {
+        self.robot.advance_by(d);
+    }
+    fn mti<R>(&mut self, f: impl FnOnce(&mut EmulatedMti) -> R) -> R {
+        self.mti.with(f)
+    }
+    fn sim_now(&self) -> SimTime {
+        self.robot.now()
+    }
+    fn written(&self) -> usize {
+        self.written
+    }
+}
+
+impl Transport for RobotRig {
+    fn write_all(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
+        self.written += bytes.len();
+        self.port.write_all(bytes);
+        Ok(())
+    }
+    fn read(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, TransportError> {
+        Transport::read(&mut self.port, buf, timeout)
+    }
+    fn clear_input(&mut self) -> Result<(), TransportError> {
+        Transport::clear_input(&mut self.port)
+    }
+    fn baud_rate(&self) -> u32 {
+        Transport::baud_rate(&self.port)
+    }
+    fn now(&self) -> Duration {
+        Transport::now(&self.port)
+    }
+    fn name(&self) -> &str {
+        "sim:imu"
+    }
+}
+
+/// Runs a generic test body on both rigs.
+macro_rules! on_both_rigs {
+    ($($name:ident),* $(,)?) => {
+        mod mock_bus {
+            $(#[test] fn $name() { super::$name::<super::RobotRig>(); })*
+        }
+        mod link {
+            $(#[test] fn $name() { super::$name::<super::SimLink>(); })*
+        }
+    };
+}
+
+on_both_rigs!(
+    full_bring_up_from_power_up,
+    connects_to_a_device_that_is_already_measuring,
+    samples_at_100_hz_level_at_rest,
+    poll_samples_does_not_allocate_when_out_has_capacity,
+    orientation_valid_after_filter_settling,
+    goto_config_is_resent_while_streaming,
+    reset_is_the_fallback_when_goto_config_is_never_acked,
+    no_config_state_is_a_typed_error,
+    over_bandwidth_configuration_is_refused_before_sending,
+    device_reports_data_overflow_when_forced,
+    packet_counter_wrap_and_gaps,
+    sample_time_fine_wrap_is_monotonic,
+    stale_stream_is_reported_and_recovers,
+    next_sample_blocks_in_simulated_time,
+    items_at_different_rates_are_held_and_flagged,
+    precision_and_frame_are_decoded,
+    config_calls_need_config_state,
+);
 
 /// Host ↔ emulated MTi over two [`Line`]s; time only moves inside `read` (and `advance`).
 struct SimLink {
@@ -27,8 +136,26 @@ struct SimLink {
     written: usize,
 }
 
-impl SimLink {
+impl Rig for SimLink {
     fn new(cfg: MtiConfig) -> Self {
+        SimLink::create(cfg)
+    }
+    fn advance(&mut self, d: Duration) {
+        SimLink::run_for(self, d);
+    }
+    fn mti<R>(&mut self, f: impl FnOnce(&mut EmulatedMti) -> R) -> R {
+        f(&mut self.dev)
+    }
+    fn sim_now(&self) -> SimTime {
+        self.now
+    }
+    fn written(&self) -> usize {
+        self.written
+    }
+}
+
+impl SimLink {
+    fn create(cfg: MtiConfig) -> Self {
         let host_baud = cfg.baud_bps;
         Self {
             now: SimTime::ZERO,
@@ -74,7 +201,7 @@ impl SimLink {
     }
 
     /// Run the simulation for `d` without the host reading (bytes pile up on the host line).
-    fn advance(&mut self, d: Duration) {
+    fn run_for(&mut self, d: Duration) {
         let end = self.now.after(d);
         loop {
             self.settle();
@@ -132,12 +259,12 @@ fn quiet_config() -> MtiConfig {
     }
 }
 
-fn open(cfg: MtiConfig) -> Mti30<SimLink> {
-    Mti30::open(SimLink::new(cfg), None, MtiOptions::default()).unwrap()
+fn open<R: Rig>(cfg: MtiConfig) -> Mti30<R> {
+    Mti30::open(R::new(cfg), None, MtiOptions::default()).unwrap()
 }
 
 /// Collect samples for `d` of simulated time, polling every 10 ms like the control loop.
-fn collect(imu: &mut Mti30<SimLink>, d: Duration) -> Vec<ImuSample> {
+fn collect<R: Rig>(imu: &mut Mti30<R>, d: Duration) -> Vec<ImuSample> {
     let mut all = Vec::new();
     let mut out = Vec::with_capacity(64);
     let ticks = d.as_millis() / 10;
@@ -150,9 +277,8 @@ fn collect(imu: &mut Mti30<SimLink>, d: Duration) -> Vec<ImuSample> {
     all
 }
 
-#[test]
-fn full_bring_up_from_power_up() {
-    let imu = open(quiet_config());
+fn full_bring_up_from_power_up<R: Rig>() {
+    let mut imu = open::<R>(quiet_config());
     let info = imu.info().unwrap().clone();
     assert_eq!(info.device_id, 0x0370_0001);
     assert_eq!(info.product_code, "MTi-30-2A8G4");
@@ -167,32 +293,33 @@ fn full_bring_up_from_power_up() {
     assert_eq!(info.baud_bps, 115_200);
     assert_eq!(imu.output_configuration(), Some(&default_output()));
     assert_eq!(imu.state(), DeviceState::Measurement);
-    assert_eq!(imu.transport().dev.state(), MtiState::Measurement);
+    assert_eq!(
+        imu.transport_mut().mti(|d| d.state()),
+        MtiState::Measurement
+    );
     // The device was powered up at t = 0: it was deaf until its WakeUp (100 ms), which was answered.
     let c = *imu.counters();
     assert_eq!(c.wakeups, 1);
     assert_eq!(c.resets, 0);
     assert!(c.goto_config_resends >= 1, "{c:?}");
-    assert_eq!(imu.transport().dev.stats().wakeups_sent, 1);
+    assert_eq!(imu.transport_mut().mti(|d| d.stats().wakeups_sent), 1);
 }
 
-#[test]
-fn connects_to_a_device_that_is_already_measuring() {
-    let mut link = SimLink::new(quiet_config());
+fn connects_to_a_device_that_is_already_measuring<R: Rig>() {
+    let mut link = R::new(quiet_config());
     // Nobody answered the WakeUp: after 500 ms the device measures with its stored configuration.
     link.advance(Duration::from_secs(1));
-    assert_eq!(link.dev.state(), MtiState::Measurement);
+    assert_eq!(link.mti(|d| d.state()), MtiState::Measurement);
     let mut imu = Mti30::connect(link, None, MtiOptions::default()).unwrap();
     assert_eq!(imu.state(), DeviceState::Config);
-    assert_eq!(imu.transport().dev.state(), MtiState::Config);
+    assert_eq!(imu.transport_mut().mti(|d| d.state()), MtiState::Config);
     assert!(imu.counters().mtdata2 > 0, "MTData2 was arriving");
     assert_eq!(imu.counters().goto_config_resends, 0);
     assert_eq!(imu.stored_baud_rate().unwrap(), Some(115_200));
 }
 
-#[test]
-fn samples_at_100_hz_level_at_rest() {
-    let mut imu = open(quiet_config());
+fn samples_at_100_hz_level_at_rest<R: Rig>() {
+    let mut imu = open::<R>(quiet_config());
     let samples = collect(&mut imu, Duration::from_secs(1));
     assert!((99..=101).contains(&samples.len()), "{}", samples.len());
     for w in samples.windows(2) {
@@ -215,14 +342,13 @@ fn samples_at_100_hz_level_at_rest() {
     }
     // Noise is white and seeded: some spread, and the same run gives the same bytes.
     assert!(samples.iter().any(|s| s.acceleration_m_s2[0] != 0.0));
-    let again = collect(&mut open(quiet_config()), Duration::from_secs(1));
+    let again = collect(&mut open::<R>(quiet_config()), Duration::from_secs(1));
     assert_eq!(samples, again, "deterministic");
     assert_eq!(imu.counters().checksum_errors, 0);
 }
 
-#[test]
-fn poll_samples_does_not_allocate_when_out_has_capacity() {
-    let mut imu = open(quiet_config());
+fn poll_samples_does_not_allocate_when_out_has_capacity<R: Rig>() {
+    let mut imu = open::<R>(quiet_config());
     let mut out = Vec::with_capacity(32);
     let ptr = out.as_ptr();
     for _ in 0..50 {
@@ -237,7 +363,7 @@ fn poll_samples_does_not_allocate_when_out_has_capacity() {
 
 #[test]
 fn orientation_and_euler_angles_follow_the_plant() {
-    let mut imu = open(quiet_config());
+    let mut imu = open::<SimLink>(quiet_config());
     let (roll, pitch, yaw) = (0.1f64, -0.2f64, 0.3f64);
     imu.transport_mut().reading.orientation = dyret::imu::sample::quat_from_euler(roll, pitch, yaw);
     let samples = collect(&mut imu, Duration::from_millis(100));
@@ -247,13 +373,12 @@ fn orientation_and_euler_angles_follow_the_plant() {
     assert!((s.yaw_rad - yaw).abs() < 1e-6);
 }
 
-#[test]
-fn orientation_valid_after_filter_settling() {
+fn orientation_valid_after_filter_settling<R: Rig>() {
     let cfg = MtiConfig {
         filter_settling: Duration::from_millis(1500),
         ..quiet_config()
     };
-    let mut imu = open(cfg);
+    let mut imu = open::<R>(cfg);
     let samples = collect(&mut imu, Duration::from_secs(2));
     let first_valid = samples.iter().position(|s| s.orientation_valid).unwrap();
     assert!(first_valid > 0, "not valid at first");
@@ -265,21 +390,23 @@ fn orientation_valid_after_filter_settling() {
     assert_eq!(samples[first_valid].status_word & 0x2, 0x2);
 }
 
-#[test]
-fn goto_config_is_resent_while_streaming() {
-    let mut imu = open(quiet_config());
+fn goto_config_is_resent_while_streaming<R: Rig>() {
+    let mut imu = open::<R>(quiet_config());
     collect(&mut imu, Duration::from_millis(200));
-    imu.transport_mut().dev.ignore_next_goto_config(3);
+    imu.transport_mut().mti(|d| d.ignore_next_goto_config(3));
     imu.go_to_config().unwrap();
     assert_eq!(imu.state(), DeviceState::Config);
-    assert_eq!(imu.transport().dev.state(), MtiState::Config);
-    assert_eq!(imu.transport().dev.stats().goto_config_ignored, 3);
+    assert_eq!(imu.transport_mut().mti(|d| d.state()), MtiState::Config);
+    assert_eq!(
+        imu.transport_mut().mti(|d| d.stats().goto_config_ignored),
+        3
+    );
     let c = *imu.counters();
     assert_eq!(c.resets, 0);
     // Bring-up resends (before the WakeUp) plus the three ignored ones.
     let before = c.goto_config_resends;
     imu.start_measurement().unwrap();
-    imu.transport_mut().dev.ignore_next_goto_config(3);
+    imu.transport_mut().mti(|d| d.ignore_next_goto_config(3));
     imu.go_to_config().unwrap();
     assert_eq!(imu.counters().goto_config_resends - before, 3);
     // And the device works normally afterwards.
@@ -287,17 +414,17 @@ fn goto_config_is_resent_while_streaming() {
     assert_eq!(collect(&mut imu, Duration::from_millis(100)).len(), 10);
 }
 
-#[test]
-fn reset_is_the_fallback_when_goto_config_is_never_acked() {
-    let mut imu = open(quiet_config());
+fn reset_is_the_fallback_when_goto_config_is_never_acked<R: Rig>() {
+    let mut imu = open::<R>(quiet_config());
     collect(&mut imu, Duration::from_millis(100));
-    imu.transport_mut().dev.ignore_next_goto_config(u32::MAX);
+    imu.transport_mut()
+        .mti(|d| d.ignore_next_goto_config(u32::MAX));
     let resends = imu.counters().goto_config_resends;
     imu.go_to_config().unwrap();
     let c = *imu.counters();
     assert_eq!(c.goto_config_resends - resends, 29, "30 attempts");
     assert_eq!(c.resets, 1);
-    assert_eq!(imu.transport().dev.state(), MtiState::Config);
+    assert_eq!(imu.transport_mut().mti(|d| d.state()), MtiState::Config);
     // The output configuration survived the reset; measuring works again from a fresh counter.
     imu.start_measurement().unwrap();
     let s = collect(&mut imu, Duration::from_millis(100));
@@ -309,11 +436,10 @@ fn reset_is_the_fallback_when_goto_config_is_never_acked() {
     );
 }
 
-#[test]
-fn no_config_state_is_a_typed_error() {
-    let mut link = SimLink::new(quiet_config());
+fn no_config_state_is_a_typed_error<R: Rig>() {
+    let mut link = R::new(quiet_config());
     link.advance(Duration::from_secs(1));
-    link.dev.ignore_next_goto_config(u32::MAX);
+    link.mti(|d| d.ignore_next_goto_config(u32::MAX));
     let options = MtiOptions {
         goto_config_attempts: 3,
         wakeup_timeout: Duration::from_millis(1),
@@ -337,12 +463,11 @@ fn heavy_output(hz: u16) -> OutputConfiguration {
     cfg
 }
 
-#[test]
-fn over_bandwidth_configuration_is_refused_before_sending() {
-    let mut link = SimLink::new(quiet_config());
+fn over_bandwidth_configuration_is_refused_before_sending<R: Rig>() {
+    let mut link = R::new(quiet_config());
     link.advance(Duration::from_secs(1));
     let mut imu = Mti30::connect(link, None, MtiOptions::default()).unwrap();
-    let written = imu.transport().written;
+    let written = imu.transport().written();
     let err = imu.configure_output(&heavy_output(400)).unwrap_err();
     match err {
         ImuError::OutputTooLarge {
@@ -358,7 +483,7 @@ fn over_bandwidth_configuration_is_refused_before_sending() {
         }
         other => panic!("{other}"),
     }
-    assert_eq!(imu.transport().written, written, "nothing sent");
+    assert_eq!(imu.transport().written(), written, "nothing sent");
     // 157 Hz still fits, 158 does not (73-byte messages at 115200 baud).
     assert!(check_fits(&heavy_output(157), 115_200).is_ok());
     assert!(check_fits(&heavy_output(158), 115_200).is_err());
@@ -374,15 +499,14 @@ fn over_bandwidth_configuration_is_refused_before_sending() {
     assert_eq!(imu.output_configuration(), Some(&applied));
 }
 
-#[test]
-fn device_reports_data_overflow_when_forced() {
+fn device_reports_data_overflow_when_forced<R: Rig>() {
     // The device's stored configuration (400 Hz, 29 200 B/s) is more than 115200 baud carries; the
     // driver never sends it, but a device configured elsewhere can have it.
     let cfg = MtiConfig {
         output: heavy_output(400),
         ..quiet_config()
     };
-    let mut link = SimLink::new(cfg);
+    let mut link = R::new(cfg);
     link.advance(Duration::from_secs(1));
     let mut imu = Mti30::connect(link, None, MtiOptions::default()).unwrap();
     imu.start_measurement().unwrap();
@@ -417,24 +541,22 @@ fn device_reports_data_overflow_when_forced() {
     }
     assert!(!out.is_empty());
     assert!(imu.counters().dropped_packets > 0);
-    assert!(imu.transport().dev.stats().mtdata2_overflowed > 0);
+    assert!(imu.transport_mut().mti(|d| d.stats().mtdata2_overflowed) > 0);
 }
 
-#[test]
-fn packet_counter_wrap_and_gaps() {
+fn packet_counter_wrap_and_gaps<R: Rig>() {
     let cfg = MtiConfig {
         initial_packet_counter: 65_500,
         ..quiet_config()
     };
-    let mut imu = open(cfg);
+    let mut imu = open::<R>(cfg);
     let samples = collect(&mut imu, Duration::from_secs(1));
     assert!(samples.iter().any(|s| s.packet_counter < 100), "wrapped");
     assert!(samples.iter().all(|s| s.dropped_before == 0));
     // A 55 ms stall loses 5 or 6 samples, reported on the first sample after it.
-    let now = imu.transport().now;
+    let now = imu.transport().sim_now();
     imu.transport_mut()
-        .dev
-        .stall(now, Duration::from_millis(55));
+        .mti(|d| d.stall(now, Duration::from_millis(55)));
     let samples = collect(&mut imu, Duration::from_millis(200));
     let gaps: Vec<u32> = samples
         .iter()
@@ -450,13 +572,12 @@ fn packet_counter_wrap_and_gaps() {
     }
 }
 
-#[test]
-fn sample_time_fine_wrap_is_monotonic() {
+fn sample_time_fine_wrap_is_monotonic<R: Rig>() {
     let cfg = MtiConfig {
         initial_sample_time_fine: u32::MAX - 6_000,
         ..quiet_config()
     };
-    let mut imu = open(cfg);
+    let mut imu = open::<R>(cfg);
     let samples = collect(&mut imu, Duration::from_secs(1));
     assert!(
         samples.iter().any(|s| s.sample_time_fine < 10_000),
@@ -468,14 +589,12 @@ fn sample_time_fine_wrap_is_monotonic() {
     }
 }
 
-#[test]
-fn stale_stream_is_reported_and_recovers() {
-    let mut imu = open(quiet_config());
+fn stale_stream_is_reported_and_recovers<R: Rig>() {
+    let mut imu = open::<R>(quiet_config());
     collect(&mut imu, Duration::from_millis(100));
-    let now = imu.transport().now;
+    let now = imu.transport().sim_now();
     imu.transport_mut()
-        .dev
-        .stall(now, Duration::from_millis(300));
+        .mti(|d| d.stall(now, Duration::from_millis(300)));
     let mut out = Vec::new();
     let mut stale_at = None;
     for i in 0..25 {
@@ -503,9 +622,8 @@ fn stale_stream_is_reported_and_recovers() {
     assert!(s.dropped_before >= 25, "{s:?}");
 }
 
-#[test]
-fn next_sample_blocks_in_simulated_time() {
-    let mut imu = open(quiet_config());
+fn next_sample_blocks_in_simulated_time<R: Rig>() {
+    let mut imu = open::<R>(quiet_config());
     let t0 = imu.transport().now();
     let a = imu.next_sample(Duration::from_millis(50)).unwrap();
     let b = imu.next_sample(Duration::from_millis(50)).unwrap();
@@ -513,8 +631,7 @@ fn next_sample_blocks_in_simulated_time() {
     assert!(imu.transport().now() - t0 <= Duration::from_millis(30));
 }
 
-#[test]
-fn items_at_different_rates_are_held_and_flagged() {
+fn items_at_different_rates_are_held_and_flagged<R: Rig>() {
     let mut cfg = OutputConfiguration::new();
     for (ty, hz) in [
         (DataType::PacketCounter, 0xFFFF),
@@ -531,11 +648,10 @@ fn items_at_different_rates_are_held_and_flagged() {
         ..MtiOptions::default()
     };
     // 400 Hz of acceleration and rate of turn needs 20 700 B/s: more than 115200 baud carries.
-    let mut link = SimLink::new(MtiConfig {
+    let link = R::new(MtiConfig {
         baud_bps: 921_600,
         ..quiet_config()
     });
-    link.reading.orientation = dyret::imu::sample::quat_from_euler(0.0, 0.0, 0.5);
     let mut imu = Mti30::open(link, None, options).unwrap();
     let samples = collect(&mut imu, Duration::from_millis(500));
     assert!((199..=201).contains(&samples.len()), "{}", samples.len());
@@ -545,15 +661,14 @@ fn items_at_different_rates_are_held_and_flagged() {
         .count();
     assert!((49..=51).contains(&with_q), "{with_q}");
     // The quaternion is held between its messages.
-    assert!(samples[8..].iter().all(|s| (s.yaw_rad - 0.5).abs() < 1e-6));
+    assert!(samples.iter().all(|s| (s.quaternion[0] - 1.0).abs() < 1e-6));
     assert!(samples
         .iter()
         .all(|s| s.fresh.contains(Fresh::ACCELERATION)));
     assert!(samples.iter().all(|s| !s.fresh.contains(Fresh::STATUS)));
 }
 
-#[test]
-fn precision_and_frame_are_decoded() {
+fn precision_and_frame_are_decoded<R: Rig>() {
     let mut cfg = OutputConfiguration::new();
     for ty in [DataType::PacketCounter, DataType::SampleTimeFine] {
         cfg.push(OutputSetting::new(ty.type_id(), 0xFFFF)).unwrap();
@@ -570,7 +685,7 @@ fn precision_and_frame_are_decoded() {
         output: cfg,
         ..MtiOptions::default()
     };
-    let mut imu = Mti30::open(SimLink::new(MtiConfig::default()), None, options).unwrap();
+    let mut imu = Mti30::open(R::new(MtiConfig::default()), None, options).unwrap();
     let s = collect(&mut imu, Duration::from_millis(100));
     let s = s.last().unwrap();
     assert_eq!(s.frame, CoordinateFrame::Ned);
@@ -593,7 +708,7 @@ fn probes_the_baud_rate() {
         baud_bps: 921_600,
         ..quiet_config()
     };
-    let mut link = SimLink::new(cfg);
+    let mut link = SimLink::create(cfg);
     link.host_baud = 115_200;
     link.advance(Duration::from_secs(1));
     let switch: dyret::imu::BaudSwitch<SimLink> = Box::new(|t: &mut SimLink, baud| {
@@ -607,7 +722,7 @@ fn probes_the_baud_rate() {
 
 #[test]
 fn probe_reports_no_device() {
-    let mut link = SimLink::new(quiet_config());
+    let mut link = SimLink::create(quiet_config());
     link.advance(Duration::from_secs(1));
     let switch: dyret::imu::BaudSwitch<SimLink> = Box::new(|t: &mut SimLink, baud| {
         // A line that never reaches the device's rate.
@@ -627,7 +742,7 @@ fn probe_reports_no_device() {
 
 #[test]
 fn baud_rate_change_then_fast_output() {
-    let link = SimLink::new(quiet_config());
+    let link = SimLink::create(quiet_config());
     let switch: dyret::imu::BaudSwitch<SimLink> = Box::new(|t: &mut SimLink, baud| {
         t.switch_baud(baud);
         Ok(())
@@ -645,9 +760,8 @@ fn baud_rate_change_then_fast_output() {
     assert_eq!(imu.counters().checksum_errors, 0);
 }
 
-#[test]
-fn config_calls_need_config_state() {
-    let mut imu = open(quiet_config());
+fn config_calls_need_config_state<R: Rig>() {
+    let mut imu = open::<R>(quiet_config());
     assert!(matches!(
         imu.configure_output(&default_output()),
         Err(ImuError::WrongState { .. })
@@ -659,4 +773,34 @@ fn config_calls_need_config_state() {
         Err(ImuError::WrongState { .. })
     ));
     imu.set_option_flags(0x1, 0).unwrap();
+}
+
+#[test]
+fn robot_imu_stall_fault_is_reported_stale_then_recovers() {
+    // The bus's own fault: the robot stops polling the IMU line, so the device's output waits and
+    // then arrives in one burst (nothing is lost, unlike the device's own stall).
+    let mut imu = open::<RobotRig>(quiet_config());
+    collect(&mut imu, Duration::from_millis(100));
+    imu.transport()
+        .robot
+        .inject(Fault::StallImu {
+            duration: Duration::from_millis(250),
+        })
+        .unwrap();
+    let mut out = Vec::new();
+    let mut stale = false;
+    for _ in 0..20 {
+        imu.transport_mut().advance(Duration::from_millis(10));
+        if let Err(e) = imu.poll_samples(&mut out) {
+            assert!(matches!(e, ImuError::Stale { .. }), "{e}");
+            stale = true;
+            break;
+        }
+    }
+    assert!(stale);
+    imu.transport_mut().advance(Duration::from_millis(200));
+    out.clear();
+    imu.poll_samples(&mut out).unwrap();
+    assert!(out.len() >= 25, "the backlog arrives: {}", out.len());
+    assert!(out.iter().all(|s| s.dropped_before == 0));
 }

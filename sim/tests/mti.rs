@@ -65,7 +65,7 @@ impl Bench {
         self.run(Duration::from_millis(20))
     }
 
-    fn to_config(&mut self) {
+    fn enter_config(&mut self) {
         let frames = self.run(Duration::from_millis(150));
         assert_eq!(frames, vec![vec![0xFA, 0xFF, 0x3E, 0x00, 0xC3]], "WakeUp");
         self.send(&Message::WakeUpAck);
@@ -112,7 +112,7 @@ fn wakes_up_then_measures_without_ack() {
 #[test]
 fn wake_up_ack_keeps_config_and_identity_replies_are_exact() {
     let mut b = Bench::new(MtiConfig::default());
-    b.to_config();
+    b.enter_config();
     assert!(
         b.run(Duration::from_secs(1)).is_empty(),
         "no data in Config"
@@ -225,7 +225,7 @@ fn output_configuration_limits() {
     );
     // The ack echoes exactly that.
     let mut b = Bench::new(MtiConfig::default());
-    b.to_config();
+    b.enter_config();
     let frames = b.ask(&Message::SetOutputConfiguration(req));
     assert_eq!(frames.len(), 1);
     assert!(matches!(decode(&frames[0]), Message::OutputConfiguration(c) if c == applied));
@@ -234,7 +234,7 @@ fn output_configuration_limits() {
 #[test]
 fn baud_rate_takes_effect_at_reset() {
     let mut b = Bench::new(MtiConfig::default());
-    b.to_config();
+    b.enter_config();
     let frames = b.ask(&Message::SetBaudrate(BaudRate::Unknown(0x77)));
     assert_eq!(frames, vec![vec![0xFA, 0xFF, 0x42, 0x01, 0x20, 0x9E]]);
     assert_eq!(b.ask(&Message::SetBaudrate(BaudRate::B921600)).len(), 1);
@@ -349,7 +349,7 @@ proptest! {
         if start_measuring {
             b.run(Duration::from_millis(700));
         } else {
-            b.to_config();
+            b.enter_config();
         }
         for (bytes, dt_ns, mid, framed) in chunks {
             if framed {

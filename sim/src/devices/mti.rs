@@ -43,6 +43,7 @@
 //!   still counted, so PacketCounter jumps afterwards); commands are still answered.
 
 use std::collections::VecDeque;
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use dyret_firmware_protocol::xbus::{
@@ -55,7 +56,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use crate::clock::SimTime;
-use crate::plant::{ImuReading, GRAVITY_M_S2};
+use crate::line_device::LineDevice;
+use crate::plant::{ImuReading, Plant, SimplePlant, GRAVITY_M_S2};
+use crate::robot::{SimConfig, SimRobot};
 use crate::wire::{byte_time, Line};
 
 /// SampleTimeFine ticks per second.
@@ -215,6 +218,9 @@ pub struct EmulatedMti {
     power_on: SimTime,
     /// Baud rate the UART runs at now.
     baud_bps: u32,
+    /// Rate the host listens at, as last seen by [`LineDevice::poll`] (for [`LineDevice::on_bytes`],
+    /// which is not told).
+    line_baud: u32,
     /// Baud rate that takes effect at the next reset.
     stored_baud: BaudRate,
     output: OutputConfiguration,
@@ -257,6 +263,7 @@ impl EmulatedMti {
             state: MtiState::Config,
             power_on: now,
             baud_bps: stored_baud.bits_per_s().unwrap_or(115_200),
+            line_baud: stored_baud.bits_per_s().unwrap_or(115_200),
             stored_baud,
             output,
             option_flags: 0,
@@ -695,6 +702,79 @@ impl EmulatedMti {
             q: quat_normalise(quat_mul(self.orientation_offset, r.orientation)),
             clipped,
         }
+    }
+}
+
+impl LineDevice for EmulatedMti {
+    fn on_bytes(&mut self, now: SimTime, bytes: &[u8]) {
+        let baud = self.line_baud;
+        EmulatedMti::on_bytes(self, now, bytes, baud);
+    }
+
+    fn poll(&mut self, now: SimTime, plant: &dyn Plant, out: &mut Line, baud: u32) {
+        self.line_baud = baud;
+        EmulatedMti::poll(self, now, &plant.imu(), out, baud);
+    }
+}
+
+/// A shared handle on an [`EmulatedMti`] that sits on a robot's IMU line: the robot owns one clone
+/// (as its [`LineDevice`]), tests keep another to inject faults and read counters.
+#[derive(Debug, Clone)]
+pub struct MtiHandle(Arc<Mutex<EmulatedMti>>);
+
+impl MtiHandle {
+    /// Wraps a device.
+    pub fn new(dev: EmulatedMti) -> Self {
+        Self(Arc::new(Mutex::new(dev)))
+    }
+
+    /// The device (locked while the guard lives; do not hold it across robot calls).
+    pub fn lock(&self) -> MutexGuard<'_, EmulatedMti> {
+        // The device never panics while locked; a poisoned lock still holds a consistent device.
+        self.0.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Runs `f` on the device.
+    pub fn with<R>(&self, f: impl FnOnce(&mut EmulatedMti) -> R) -> R {
+        f(&mut self.lock())
+    }
+}
+
+impl LineDevice for MtiHandle {
+    fn on_bytes(&mut self, now: SimTime, bytes: &[u8]) {
+        LineDevice::on_bytes(&mut *self.lock(), now, bytes);
+    }
+
+    fn poll(&mut self, now: SimTime, plant: &dyn Plant, out: &mut Line, baud: u32) {
+        LineDevice::poll(&mut *self.lock(), now, plant, out, baud);
+    }
+}
+
+impl SimRobot {
+    /// The standard DyRET ([`SimRobot::dyret_with`]) with an MTi-30 configured by `mti` on its IMU
+    /// line, powered up now. The line runs at `config.imu_baud_rate`; if that differs from
+    /// `mti.baud_bps` the host hears noise until it switches (which a [`crate::SimPort`] cannot:
+    /// keep them equal unless that is the point of the test). Returns the robot and a handle on the
+    /// device.
+    pub fn dyret_with_mti<P: Plant + 'static>(
+        plant: P,
+        config: SimConfig,
+        mti: MtiConfig,
+    ) -> (SimRobot, MtiHandle) {
+        let robot = SimRobot::dyret_with(plant, config);
+        let handle = MtiHandle::new(EmulatedMti::new(mti, robot.now()));
+        robot.set_imu_device(Box::new(handle.clone()));
+        (robot, handle)
+    }
+
+    /// The standard DyRET on the kinematic plant with the factory MTi-30 (115200 baud) on its IMU
+    /// line.
+    pub fn dyret_with_default_mti() -> (SimRobot, MtiHandle) {
+        Self::dyret_with_mti(
+            SimplePlant::new(),
+            SimConfig::default(),
+            MtiConfig::default(),
+        )
     }
 }
 
