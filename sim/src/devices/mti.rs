@@ -5,7 +5,11 @@
 //! [`EmulatedMti::on_bytes`], and [`EmulatedMti::poll`] lets it put everything it sends up to `now`
 //! (replies and MTData2) on the line towards the host, each burst at the simulated time it is due.
 //! [`EmulatedMti::next_event`] says when it next wants to be polled, so a simulated transport can jump
-//! straight there.
+//! straight there. It is a [`LineDevice`]: [`SimRobot::dyret_with_mti`] puts one on the robot's IMU
+//! line behind an [`MtiHandle`] that tests keep for faults and counters. Since
+//! [`LineDevice::on_bytes`] is not told the line rate, the device uses the rate of the last poll.
+//! Events missed between polls are sent at their own (past) times, so output timing does not depend on
+//! how often the owner polls.
 //!
 //! # Behaviour
 //! - **Power-up / Reset.** After [`MtiConfig::boot_time`] the device sends WakeUp. A WakeUpAck (or a
