@@ -5,5 +5,6 @@
 
 pub mod decode;
 pub mod evolution;
+pub mod gait;
 pub mod imu;
 pub mod transport;
