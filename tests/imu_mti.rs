@@ -122,6 +122,7 @@ on_both_rigs!(
     items_at_different_rates_are_held_and_flagged,
     precision_and_frame_are_decoded,
     config_calls_need_config_state,
+    device_reboot_while_measuring_resumes,
 );
 
 /// Host ↔ emulated MTi over two [`Line`]s; time only moves inside `read` (and `advance`).
@@ -134,6 +135,9 @@ struct SimLink {
     host_baud: u32,
     /// Bytes the host wrote, in total.
     written: usize,
+    /// Fault: flip the low bit of every n-th byte towards the host.
+    corrupt_every: Option<usize>,
+    received: usize,
 }
 
 impl Rig for SimLink {
@@ -165,6 +169,8 @@ impl SimLink {
             to_host: Line::new(),
             host_baud,
             written: 0,
+            corrupt_every: None,
+            received: 0,
         }
     }
 
@@ -225,6 +231,14 @@ impl Transport for SimLink {
         loop {
             self.settle();
             let n = self.to_host.receive(self.now, buf);
+            if let Some(every) = self.corrupt_every {
+                for b in &mut buf[..n] {
+                    self.received += 1;
+                    if self.received % every == 0 {
+                        *b ^= 1;
+                    }
+                }
+            }
             if n > 0 || self.now >= deadline {
                 return Ok(n);
             }
@@ -303,6 +317,13 @@ fn full_bring_up_from_power_up<R: Rig>() {
     assert_eq!(c.resets, 0);
     assert!(c.goto_config_resends >= 1, "{c:?}");
     assert_eq!(imu.transport_mut().mti(|d| d.stats().wakeups_sent), 1);
+    // WakeUp at 100 ms, then identity, output configuration and GoToMeasurement take a few ms.
+    let t = imu.transport().now();
+    eprintln!("bring-up done at {t:?} of simulated time");
+    assert!(
+        t > Duration::from_millis(100) && t < Duration::from_millis(120),
+        "{t:?}"
+    );
 }
 
 fn connects_to_a_device_that_is_already_measuring<R: Rig>() {
@@ -803,4 +824,62 @@ fn robot_imu_stall_fault_is_reported_stale_then_recovers() {
     imu.poll_samples(&mut out).unwrap();
     assert!(out.len() >= 25, "the backlog arrives: {}", out.len());
     assert!(out.iter().all(|s| s.dropped_before == 0));
+}
+
+fn device_reboot_while_measuring_resumes<R: Rig>() {
+    let mut imu = open::<R>(quiet_config());
+    let before = collect(&mut imu, Duration::from_millis(200));
+    let last_ticks = before.last().unwrap().sample_time_ticks;
+    let now = imu.transport().sim_now();
+    imu.transport_mut().mti(|d| d.power_cycle(now));
+    // Deaf 100 ms, WakeUp unanswered (the driver wants it to measure), 500 ms window: stale meanwhile.
+    let mut stale = 0;
+    let mut after = Vec::new();
+    let mut out = Vec::new();
+    for _ in 0..100 {
+        imu.transport_mut().advance(Duration::from_millis(10));
+        out.clear();
+        match imu.poll_samples(&mut out) {
+            Ok(_) => {}
+            Err(ImuError::Stale { .. }) => stale += 1,
+            Err(e) => panic!("{e}"),
+        }
+        after.extend_from_slice(&out);
+    }
+    assert!(stale > 40, "{stale}");
+    assert_eq!(imu.counters().wakeups, 2);
+    assert!(
+        after.len() > 30,
+        "measuring again with the stored configuration"
+    );
+    // (A sample in flight at the power cut may still arrive first.)
+    let first = after
+        .iter()
+        .position(|s| s.packet_counter < 3)
+        .expect("counter restarted");
+    assert!(first <= 1, "{first}");
+    assert_eq!(after[first].dropped_before, 0, "no false gap");
+    // Sensor time stays monotonic across the reboot.
+    assert!(after[0].sample_time_ticks >= last_ticks);
+    for w in after.windows(2) {
+        assert!(w[1].sample_time_ticks >= w[0].sample_time_ticks);
+    }
+    for w in after[first..].windows(2) {
+        assert_eq!(w[1].sample_time_ticks - w[0].sample_time_ticks, 100);
+    }
+}
+
+#[test]
+fn corrupted_bytes_are_counted_and_the_stream_goes_on() {
+    let mut link = SimLink::create(quiet_config());
+    link.corrupt_every = Some(997);
+    let mut imu = Mti30::open(link, None, MtiOptions::default()).unwrap();
+    let samples = collect(&mut imu, Duration::from_secs(3));
+    let c = *imu.counters();
+    assert!(c.checksum_errors > 0, "{c:?}");
+    assert!(c.dropped_packets > 0, "{c:?}");
+    assert_eq!(
+        samples.len() as u64 + c.dropped_packets,
+        u64::from(samples.last().unwrap().packet_counter - samples[0].packet_counter) + 1
+    );
 }

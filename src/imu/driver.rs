@@ -115,7 +115,7 @@ impl Rx {
                             Message::WakeUp => {
                                 self.counters.wakeups += 1;
                                 // The device rebooted: its counter and clock restart.
-                                self.assembler.restart();
+                                self.assembler.reanchor();
                                 Body::WakeUp
                             }
                             Message::DeviceId(id) => Body::DeviceId(id),

@@ -26,8 +26,9 @@
 //! SampleTimeFine (u32, 10 kHz) is unwrapped into monotonic `sample_time_ticks`; PacketCounter (u16)
 //! gaps give `dropped_before` (wraps handled). A device Error while measuring surfaces as
 //! [`ImuError::Device`]; no sample for [`MtiOptions::stale_after`] is [`ImuError::Stale`], which the
-//! safety layer can act on. A WakeUp while measuring (the device rebooted) restarts time and counter;
-//! the device resumes measuring by itself with its stored configuration.
+//! safety layer can act on. A WakeUp while measuring (the device rebooted) is not answered, so the
+//! device resumes measuring by itself with its stored configuration; the driver re-anchors its time
+//! base (sensor time continues monotonic, the restarted PacketCounter reports no gap).
 //!
 //! # Baud rates
 //! The [`Transport`](crate::transport::Transport) trait has no way to change the line rate, so the driver

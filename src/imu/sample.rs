@@ -132,7 +132,16 @@ impl SampleAssembler {
         Self::default()
     }
 
-    /// Forget the time base and counter (after a device reset: both restart).
+    /// The device rebooted while measuring: its SampleTimeFine and PacketCounter restart. Sensor time
+    /// stays monotonic (it continues from the last value, not counting the reboot gap); the first
+    /// counter after the reboot reports no gap.
+    pub fn reanchor(&mut self) {
+        self.last_stf = None;
+        self.last_counter = None;
+        self.started = false;
+    }
+
+    /// Forget everything (a new measurement session: sensor time starts again at 0).
     pub fn restart(&mut self) {
         self.held = ImuSample::default();
         self.last_stf = None;
