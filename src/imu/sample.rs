@@ -344,6 +344,39 @@ mod tests {
         assert_eq!(s.sample_time_ticks, 25);
     }
 
+    proptest::proptest! {
+        /// Any well-formed MTData2 payload (random XDIs and sizes, known items with wrong sizes) is
+        /// taken without panicking, and sensor time never goes backwards.
+        #[test]
+        fn random_payloads_never_panic(
+            items in proptest::collection::vec(
+                (proptest::prelude::any::<u16>(), proptest::collection::vec(proptest::prelude::any::<u8>(), 0..20)),
+                0..12,
+            ),
+            known in proptest::collection::vec((0usize..6, proptest::prelude::any::<u64>()), 0..12),
+        ) {
+            let mut asm = SampleAssembler::new();
+            let mut last_ticks = 0;
+            let known_xdis = [0x1020u16, 0x1060, 0x2010, 0x4020, 0x8020, 0xE020];
+            for (i, (xdi, data)) in items.iter().enumerate() {
+                // Mix random items with known XDIs carrying arbitrary (often wrong-sized) data.
+                let xdi = known.get(i).map_or(*xdi, |(k, _)| known_xdis[*k]);
+                let mut payload = Vec::new();
+                payload.extend_from_slice(&xdi.to_be_bytes());
+                payload.push(data.len() as u8);
+                payload.extend_from_slice(data);
+                if let Some((_, bits)) = known.get(i) {
+                    payload.extend_from_slice(&[0x10, 0x60, 4]);
+                    payload.extend_from_slice(&(*bits as u32).to_be_bytes());
+                }
+                let Ok(d) = MtData2::parse(&payload) else { continue };
+                let s = sample(asm.push(&d));
+                proptest::prop_assert!(s.sample_time_ticks >= last_ticks);
+                last_ticks = s.sample_time_ticks;
+            }
+        }
+    }
+
     #[test]
     fn euler_round_trip() {
         let q = quat_from_euler(0.1, -0.2, 0.3);

@@ -183,6 +183,9 @@ mod tests {
         assert_eq!(&buf[..n], &[9, 8]);
         // Nothing more: a read times out with Ok(0).
         assert_eq!(t.read(&mut buf, Duration::from_millis(5)).unwrap(), 0);
+        // The line rate can be changed on the open port (the MTi's BaudSwitch uses this).
+        t.set_baud_rate(921_600).unwrap();
+        assert_eq!(t.baud_rate(), 921_600);
         // A second exclusive open of the same device is refused as busy.
         let err = SerialTransport::open(&path, 1_000_000).unwrap_err();
         assert!(matches!(err, TransportError::Busy { .. }), "{err}");
