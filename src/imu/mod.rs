@@ -33,7 +33,7 @@
 //! # Baud rates
 //! The [`Transport`](crate::transport::Transport) trait has no way to change the line rate, so the driver
 //! takes an optional [`BaudSwitch`] hook: a closure that puts the transport at a given rate (for a
-//! [`SerialTransport`](crate::transport::serial::SerialTransport) [`serial_baud_switch`] changes the
+//! [`SerialTransport`] [`serial_baud_switch`] changes the
 //! open port's rate; a reopen callback works as well). [`Mti30::probe`] tries
 //! [`MtiOptions::probe_bauds`] in turn until a valid frame comes back; [`Mti30::set_baud_rate`] sends
 //! SetBaudrate, then Reset (the MTi applies a new rate at reset), switches the line and answers WakeUp.
