@@ -8,5 +8,6 @@ pub mod daemon;
 pub mod decode;
 pub mod evolution;
 pub mod gait;
+pub mod imu;
 pub mod robot;
 pub mod transport;

@@ -6,7 +6,8 @@
 //!   kinematic implementation ([`plant::SimplePlant`]); the rapier3d world implements the same trait;
 //! - [`wire`]: bytes on a UART line with their arrival times;
 //! - [`world`]: the rapier3d multibody of DyRET ([`world::PhysicsPlant`]), another [`plant::Plant`].
-//! - [`devices`]: byte-exact emulated MX-64/MX-106 servos and the actuator board;
+//! - [`devices`]: byte-exact emulated MX-64/MX-106 servos, the actuator board and the MTi-30 IMU
+//!   ([`devices::mti`]);
 //! - [`bus`]: the Dynamixel bus: framing, broadcast and Status Return Level rules, reply timing;
 //! - [`line_device`]: the seam for serial devices on their own line (the MTi-30);
 //! - [`faults`]: fault injection;

@@ -1,4 +1,5 @@
-//! Emulated Dynamixel 2.0 devices: what each one does with an instruction addressed to it.
+//! Emulated Dynamixel 2.0 devices: what each one does with an instruction addressed to it; and the
+//! emulated MTi-30 on its own line ([`mti`], a [`crate::line_device::LineDevice`]).
 //!
 //! The bus ([`crate::bus`]) owns framing, CRC, broadcast and Status Return Level rules, reply
 //! timing and turn-taking; a device only executes instructions against its control table and the
@@ -6,6 +7,7 @@
 //! and the devices small.
 
 pub mod board;
+pub mod mti;
 pub mod servo;
 pub mod table;
 
@@ -18,6 +20,7 @@ use crate::clock::SimTime;
 use crate::plant::Plant;
 
 pub use board::EmulatedActuatorBoard;
+pub use mti::{EmulatedMti, MtiConfig, MtiState, MtiStats};
 pub use servo::{EmulatedServo, ServoModel};
 
 /// What a device may touch while it executes an instruction or a tick.
