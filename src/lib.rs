@@ -4,5 +4,6 @@
 #![forbid(unsafe_code)]
 
 pub mod decode;
+pub mod dynamixel;
 pub mod evolution;
 pub mod transport;
