@@ -3,6 +3,7 @@
 //! See the README for the layout; each module holds one layer of the stack.
 #![forbid(unsafe_code)]
 
+pub mod actuators;
 pub mod decode;
 pub mod dynamixel;
 pub mod evolution;
