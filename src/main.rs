@@ -18,6 +18,10 @@ enum Command {
     /// Decode captured bus bytes (hex or raw, on stdin) into JSON lines: one per packet, one per
     /// dropped span.
     Decode(cli::decode::DecodeArgs),
+    /// Find every device on a Dynamixel bus: ID, model, firmware and present state.
+    Scan(cli::scan::ScanArgs),
+    /// Run the simulated robot in real time on pseudo-terminals (`--pty`).
+    Sim(cli::sim::SimArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -28,5 +32,7 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Command::Decode(args) => cli::decode::run(&args),
+        Command::Scan(args) => cli::scan::run(&args),
+        Command::Sim(args) => cli::sim::run(&args),
     }
 }

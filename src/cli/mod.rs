@@ -1,3 +1,5 @@
 //! One module per `dyret` subcommand: argument structs (clap) and the glue that runs them.
 
 pub mod decode;
+pub mod scan;
+pub mod sim;

@@ -1,0 +1,184 @@
+//! `dyret sim --pty`: the simulated robot in real time, its servo bus and its IMU line each on a
+//! pseudo-terminal, so the daemon's serial transport, the Dynamixel SDK or a terminal program can
+//! open them as if they were hardware.
+//!
+//! One thread per pty master reads what the far end sends and hands it to the main loop; the main
+//! loop advances simulated time to the wall clock, feeds those bytes to the robot's ports at their
+//! arrival time, and writes whatever the simulated devices have sent back to the masters.
+
+use std::io::{ErrorKind, Read, Write};
+use std::sync::mpsc::{self, RecvTimeoutError};
+use std::thread;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use dyret::transport::mock::SimRobot;
+use dyret_sim::clock::SimTime;
+use dyret_sim::{PortKind, SimPort};
+use serialport::{SerialPort, TTYPort};
+
+/// Arguments of `dyret sim`.
+#[derive(clap::Args, Debug)]
+#[command(
+    long_about = "Runs the simulated DyRET (12 MX servos at IDs 0-11, the actuator board \
+at ID 20, on the kinematic plant) in real time. With --pty, its servo bus and its IMU line are \
+each put on a pseudo-terminal; one JSON line {\"servo_bus\": \"/dev/pts/N\", \"imu\": \"/dev/pts/M\"} \
+is printed on stdout, then the simulator serves until killed. The paths behave like serial \
+ports: any baud-rate setting is accepted (the simulated bus runs at 1 Mbaud whatever the \
+setting), and they can be closed and reopened. The IMU pseudo-terminal passes bytes to and from \
+the simulator's IMU line; while no MTi-30 emulation is on that line it stays silent."
+)]
+pub struct SimArgs {
+    /// Expose the servo bus and the IMU on pseudo-terminals (the only mode so far).
+    #[arg(long)]
+    pub pty: bool,
+}
+
+/// Polling period while bytes are flowing; bounds the bridge's added latency.
+const ACTIVE_POLL: Duration = Duration::from_micros(200);
+/// Polling period when the lines have been quiet for a while.
+const IDLE_POLL: Duration = Duration::from_millis(5);
+/// How long after the last byte the loop keeps polling fast.
+const ACTIVE_FOR: Duration = Duration::from_millis(100);
+
+/// Runs the command until the process is killed.
+pub fn run(args: &SimArgs) -> anyhow::Result<()> {
+    if !args.pty {
+        anyhow::bail!("only `dyret sim --pty` exists so far");
+    }
+    let robot = SimRobot::dyret();
+    let servo = Pty::open("servo bus")?;
+    let imu = Pty::open("IMU")?;
+    let line = serde_json::json!({ "servo_bus": servo.path, "imu": imu.path });
+    let mut stdout = std::io::stdout().lock();
+    writeln!(stdout, "{line}").context("writing stdout")?;
+    stdout.flush().context("writing stdout")?;
+    drop(stdout);
+
+    let (tx, rx) = mpsc::channel::<(PortKind, Vec<u8>)>();
+    servo.spawn_reader(PortKind::Servo, tx.clone())?;
+    imu.spawn_reader(PortKind::Imu, tx)?;
+
+    let mut servo_port = robot.servo_port();
+    let mut imu_port = robot.imu_port();
+    let mut servo_out = servo.master;
+    let mut imu_out = imu.master;
+    let origin = Instant::now();
+    let wall =
+        |origin: Instant| SimTime(u64::try_from(origin.elapsed().as_nanos()).unwrap_or(u64::MAX));
+    let mut last_activity = Instant::now();
+    let mut buf = vec![0u8; 4096];
+    loop {
+        let poll = if last_activity.elapsed() < ACTIVE_FOR {
+            ACTIVE_POLL
+        } else {
+            IDLE_POLL
+        };
+        let mut incoming = match rx.recv_timeout(poll) {
+            Ok(item) => Some(item),
+            Err(RecvTimeoutError::Timeout) => None,
+            Err(RecvTimeoutError::Disconnected) => anyhow::bail!("pseudo-terminal readers stopped"),
+        };
+        while let Some((kind, bytes)) = incoming.take() {
+            // The bytes enter the simulated line at the moment they arrived (now).
+            robot.advance_to(wall(origin));
+            match kind {
+                PortKind::Servo => servo_port.write_all(&bytes),
+                PortKind::Imu => imu_port.write_all(&bytes),
+            }
+            last_activity = Instant::now();
+            incoming = rx.try_recv().ok();
+        }
+        robot.advance_to(wall(origin));
+        if forward(&mut servo_port, &mut servo_out, &mut buf)
+            | forward(&mut imu_port, &mut imu_out, &mut buf)
+        {
+            last_activity = Instant::now();
+        }
+    }
+}
+
+/// Moves what the simulated devices sent by now to the pty master; true if anything moved.
+fn forward(port: &mut SimPort, master: &mut TTYPort, buf: &mut [u8]) -> bool {
+    let mut moved = false;
+    loop {
+        let n = port.read(buf, Duration::ZERO);
+        if n == 0 {
+            return moved;
+        }
+        moved = true;
+        // Nobody reading the far end fills the pty buffer: drop the bytes as a UART would.
+        if let Err(e) = master.write_all(&buf[..n]) {
+            if !matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::WouldBlock) {
+                tracing::debug!(error = %e, "pty write failed; bytes dropped");
+            }
+        }
+    }
+}
+
+/// One pseudo-terminal: the master we serve and the slave we keep open.
+struct Pty {
+    master: TTYPort,
+    /// Held open so the master stays valid while the far end closes and reopens the path.
+    _slave: TTYPort,
+    path: String,
+}
+
+impl Pty {
+    fn open(what: &str) -> anyhow::Result<Self> {
+        let (mut master, slave) =
+            TTYPort::pair().with_context(|| format!("creating the {what} pseudo-terminal"))?;
+        let path = slave
+            .name()
+            .with_context(|| format!("{what} pseudo-terminal has no path"))?;
+        // Writes to a pty nobody reads must not stall the simulator.
+        master
+            .set_timeout(Duration::from_millis(1))
+            .context("configuring the pty master")?;
+        Ok(Self {
+            master,
+            _slave: slave,
+            path,
+        })
+    }
+
+    fn spawn_reader(
+        &self,
+        kind: PortKind,
+        tx: mpsc::Sender<(PortKind, Vec<u8>)>,
+    ) -> anyhow::Result<()> {
+        let mut reader = self
+            .master
+            .try_clone_native()
+            .context("cloning the pty master")?;
+        reader
+            .set_timeout(Duration::from_millis(100))
+            .context("configuring the pty master")?;
+        thread::Builder::new()
+            .name(format!("pty-{kind:?}"))
+            .spawn(move || {
+                let mut buf = [0u8; 1024];
+                loop {
+                    match reader.read(&mut buf) {
+                        Ok(0) => thread::sleep(Duration::from_millis(5)),
+                        Ok(n) => {
+                            if tx.send((kind, buf[..n].to_vec())).is_err() {
+                                return;
+                            }
+                        }
+                        Err(e)
+                            if matches!(
+                                e.kind(),
+                                ErrorKind::TimedOut
+                                    | ErrorKind::WouldBlock
+                                    | ErrorKind::Interrupted
+                            ) => {}
+                        // EIO while no far end has the slave open: wait for one.
+                        Err(_) => thread::sleep(Duration::from_millis(5)),
+                    }
+                }
+            })
+            .context("starting a pty reader thread")?;
+        Ok(())
+    }
+}
