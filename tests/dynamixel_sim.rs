@@ -135,6 +135,22 @@ fn status_return_levels_are_honoured() {
 }
 
 #[test]
+fn broadcast_writes_update_each_known_devices_record_at_its_own_address() {
+    let (_robot, mut bus) = robot();
+    bus.broadcast_ping().unwrap();
+    // MX Status Return Level (68) by broadcast: the servos go to level 1; for the board 68 is a
+    // Channel Enable byte, so its level stays 2.
+    bus.write(BROADCAST_ID, mx::STATUS_RETURN_LEVEL.address, &[1])
+        .unwrap();
+    assert_eq!(bus.status_return_level(0), 1);
+    assert_eq!(bus.status_return_level(BOARD), 2);
+    assert_eq!(bus.read(BOARD, 64, 8).unwrap(), [0, 0, 0, 0, 1, 0, 0, 0]);
+    bus.write_field(0, &mx::LED, 1).unwrap();
+    assert_eq!(bus.read_field(0, &mx::LED).unwrap(), 1);
+    assert_eq!(bus.stats().timeouts, 0);
+}
+
+#[test]
 fn reg_write_action_reboot_clear_and_factory_reset() {
     let (_robot, mut bus) = robot();
     bus.reg_write(5, mx::LED.address, &[1]).unwrap();
@@ -296,6 +312,36 @@ fn a_silent_servo_in_a_sync_read_costs_only_its_own_data() {
             .sync_read(mx::STATE_BLOCK_ADDRESS, mx::STATE_BLOCK_LEN, &SERVOS)
             .unwrap()
             .all_ok());
+    }
+    // Several silent servos in a row: each makes the next wait the 3 ms turn timeout, beyond the
+    // first deadline; the bus extends it while replies keep coming.
+    for id in [0, 1, 2] {
+        robot.inject(Fault::Silence { id, silent: true }).unwrap();
+    }
+    {
+        let r = bus
+            .sync_read(mx::STATE_BLOCK_ADDRESS, mx::STATE_BLOCK_LEN, &SERVOS)
+            .unwrap();
+        for (id, outcome) in r.iter() {
+            if id <= 2 {
+                assert!(matches!(outcome, Err(BusError::Timeout { .. })), "{id}");
+            } else {
+                assert!(outcome.is_ok(), "{id}: {outcome:?}");
+            }
+        }
+    }
+    // Without the extension the first deadline passes before the later servos get their turn.
+    bus.config_mut().turn_timeout = Duration::ZERO;
+    {
+        let r = bus
+            .sync_read(mx::STATE_BLOCK_ADDRESS, mx::STATE_BLOCK_LEN, &SERVOS)
+            .unwrap();
+        assert!(r.errors().count() > 3);
+    }
+    bus.config_mut().turn_timeout = BusConfig::default().turn_timeout;
+    wait(&bus, Duration::from_millis(20));
+    for id in [0, 1, 2] {
+        robot.inject(Fault::Silence { id, silent: false }).unwrap();
     }
     // Silent on a single read: Timeout, and the next call works.
     robot

@@ -804,6 +804,9 @@ impl<T: Transport> DynamixelBus<T> {
 
     /// Writes `data` at `address` of `id` (254: every device, no reply). At Status Return Level 1 or
     /// 0 no reply is awaited. An alert becomes [`BusError::HardwareAlert`] (the write was executed).
+    ///
+    /// A broadcast reaches the actuator board too, whose table differs from the servos' (MX 68,
+    /// Status Return Level, is the board's Channel Enable[4]): prefer a Sync Write to the servo IDs.
     pub fn write(&mut self, id: u8, address: u16, data: &[u8]) -> Result<(), BusError> {
         let answered = self.write_transaction(id, address, data, false)?;
         if answered {
@@ -874,7 +877,19 @@ impl<T: Transport> DynamixelBus<T> {
         if !answered {
             self.begin()?;
             self.send(len)?;
-            if !registered {
+            if registered {
+                return Ok(false);
+            }
+            if id == BROADCAST_ID {
+                // Every device applies the bytes at its own model's addresses.
+                for device in 0..=MAX_DEVICE_ID {
+                    if self.profile(device).model.is_some() {
+                        let mut e = self.write_effects(device, address, data);
+                        e.new_id = None;
+                        self.apply_effects(device, e);
+                    }
+                }
+            } else {
                 self.apply_effects(id, effects);
             }
             return Ok(false);
@@ -899,12 +914,6 @@ impl<T: Transport> DynamixelBus<T> {
 
     fn apply_effects(&mut self, id: u8, effects: WriteEffects) {
         if !effects.any() {
-            return;
-        }
-        if id == BROADCAST_ID {
-            if let Some(level) = effects.status_return_level {
-                self.assume_status_return_level(BROADCAST_ID, level);
-            }
             return;
         }
         if let Some(p) = self.profile_mut(id) {
