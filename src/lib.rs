@@ -7,4 +7,5 @@ pub mod actuators;
 pub mod decode;
 pub mod dynamixel;
 pub mod evolution;
+pub mod gait;
 pub mod transport;

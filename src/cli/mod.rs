@@ -1,5 +1,6 @@
 //! One module per `dyret` subcommand: argument structs (clap) and the glue that runs them.
 
 pub mod decode;
+pub mod gait;
 pub mod scan;
 pub mod sim;
