@@ -147,6 +147,19 @@ fn broadcast_writes_update_each_known_devices_record_at_its_own_address() {
     assert_eq!(bus.read(BOARD, 64, 8).unwrap(), [0, 0, 0, 0, 1, 0, 0, 0]);
     bus.write_field(0, &mx::LED, 1).unwrap();
     assert_eq!(bus.read_field(0, &mx::LED).unwrap(), 1);
+    // A Sync Write of the level is recorded per servo; setting it by broadcast is refused.
+    bus.sync_write(mx::STATUS_RETURN_LEVEL.address, 1, &[(0, &[2]), (1, &[2])])
+        .unwrap();
+    assert_eq!(
+        (bus.status_return_level(0), bus.status_return_level(1)),
+        (2, 2)
+    );
+    assert_eq!(bus.status_return_level(2), 1);
+    bus.write_field(1, &mx::LED, 1).unwrap();
+    assert!(matches!(
+        bus.set_status_return_level(BROADCAST_ID, 2),
+        Err(BusError::Request(_))
+    ));
     assert_eq!(bus.stats().timeouts, 0);
 }
 

@@ -296,15 +296,11 @@ impl<T: Transport> DynamixelBus<T> {
         self.profile(id).status_return_level
     }
 
-    /// Records the Status Return Level of `id` (0–2) without writing it (configured elsewhere).
+    /// Records the Status Return Level of `id` (0–2) without writing it (configured elsewhere);
+    /// 254 sets it for every ID.
     pub fn assume_status_return_level(&mut self, id: u8, level: u8) {
-        let ids: Vec<u8> = if id == BROADCAST_ID {
-            (0..=MAX_DEVICE_ID).collect()
-        } else {
-            vec![id]
-        };
-        for id in ids {
-            if let Some(p) = self.profile_mut(id) {
+        for (i, p) in self.profiles.iter_mut().enumerate() {
+            if id == BROADCAST_ID || i == usize::from(id) {
                 p.status_return_level = level.min(2);
             }
         }
@@ -358,7 +354,11 @@ impl<T: Transport> DynamixelBus<T> {
 
     fn model_for_write(&self, id: u8) -> Result<DeviceModel, BusError> {
         if id == BROADCAST_ID {
-            return Ok(DeviceModel::Mx64);
+            // The address differs between the servos and the board: a broadcast would hit the wrong
+            // item on one of them.
+            return Err(BusError::Request(
+                "set each device (or Sync Write the servos), not broadcast",
+            ));
         }
         self.profile(id)
             .model
@@ -1021,7 +1021,16 @@ impl<T: Transport> DynamixelBus<T> {
         let len = self.encode(|b| encode_sync_write(b, address, length, entries))?;
         self.begin()?;
         self.send(len)?;
+        for &(id, data) in entries {
+            self.note_write(id, address, data);
+        }
         Ok(())
+    }
+
+    /// Updates the record of `id` after an unanswered write of `data` at `address`.
+    fn note_write(&mut self, id: u8, address: u16, data: &[u8]) {
+        let effects = self.write_effects(id, address, data);
+        self.apply_effects(id, effects);
     }
 
     /// Sync Write of one typed field: `(id, raw value)` per device, each checked against the field.
@@ -1048,6 +1057,10 @@ impl<T: Transport> DynamixelBus<T> {
         })?;
         self.begin()?;
         self.send(len)?;
+        for &(id, value) in values {
+            let bytes = value.to_le_bytes();
+            self.note_write(id, field.address, bytes.get(..size).unwrap_or(&[]));
+        }
         Ok(())
     }
 
@@ -1056,6 +1069,9 @@ impl<T: Transport> DynamixelBus<T> {
         let len = self.encode(|b| encode_bulk_write(b, entries))?;
         self.begin()?;
         self.send(len)?;
+        for e in entries {
+            self.note_write(e.id, e.address, e.data);
+        }
         Ok(())
     }
 
