@@ -23,6 +23,7 @@ enum Command {
     /// Find every device on a Dynamixel bus: ID, model, firmware and present state.
     Scan(cli::scan::ScanArgs),
     /// Run the simulated robot in real time on pseudo-terminals (`--pty`).
+    #[command(long_about = cli::sim::LONG_ABOUT)]
     Sim(cli::sim::SimArgs),
 }
 

@@ -17,17 +17,20 @@ use dyret_sim::clock::SimTime;
 use dyret_sim::{PortKind, SimPort};
 use serialport::{SerialPort, TTYPort};
 
+/// The long help of `dyret sim` (says what the IMU pseudo-terminal does until the MTi-30 exists).
+pub const LONG_ABOUT: &str = "Runs the simulated DyRET (12 MX servos at IDs 0-11, the actuator \
+board at ID 20, on the kinematic plant) in real time.
+
+With --pty, its servo bus and its IMU line are each put on a pseudo-terminal; one JSON line \
+{\"servo_bus\": \"/dev/pts/N\", \"imu\": \"/dev/pts/M\"} is printed on stdout, then the simulator \
+serves until killed. The paths behave like serial ports: any baud-rate setting is accepted (the \
+simulated bus runs at 1 Mbaud whatever the setting), and they can be closed and reopened.
+
+The IMU pseudo-terminal passes bytes to and from the simulator's IMU line; while no MTi-30 \
+emulation is on that line it stays silent.";
+
 /// Arguments of `dyret sim`.
 #[derive(clap::Args, Debug)]
-#[command(
-    long_about = "Runs the simulated DyRET (12 MX servos at IDs 0-11, the actuator board \
-at ID 20, on the kinematic plant) in real time. With --pty, its servo bus and its IMU line are \
-each put on a pseudo-terminal; one JSON line {\"servo_bus\": \"/dev/pts/N\", \"imu\": \"/dev/pts/M\"} \
-is printed on stdout, then the simulator serves until killed. The paths behave like serial \
-ports: any baud-rate setting is accepted (the simulated bus runs at 1 Mbaud whatever the \
-setting), and they can be closed and reopened. The IMU pseudo-terminal passes bytes to and from \
-the simulator's IMU line; while no MTi-30 emulation is on that line it stays silent."
-)]
 pub struct SimArgs {
     /// Expose the servo bus and the IMU on pseudo-terminals (the only mode so far).
     #[arg(long)]
