@@ -849,3 +849,98 @@ fn transport_time_is_simulated() {
         Duration::from_micros(100 + 500 + 140)
     );
 }
+
+#[test]
+fn return_delay_is_set_and_used_for_timing() {
+    let (_robot, mut bus) = robot();
+    bus.ping(3).unwrap();
+    bus.set_return_delay(3, Duration::ZERO).unwrap();
+    assert_eq!(bus.return_delay(3), Some(Duration::ZERO));
+    assert_eq!(bus.read_field(3, &mx::RETURN_DELAY_TIME).unwrap(), 0);
+    let t0 = Transport::now(bus.transport());
+    bus.ping(3).unwrap();
+    assert_eq!(
+        Transport::now(bus.transport()) - t0,
+        Duration::from_micros(100 + 140)
+    );
+    // EEPROM: refused by the servo while torque is on; the bus keeps its record.
+    bus.write_field(3, &mx::TORQUE_ENABLE, 1).unwrap();
+    let err = bus
+        .set_return_delay(3, Duration::from_micros(100))
+        .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            BusError::Status {
+                id: 3,
+                error: ErrorNumber::AccessError,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    assert_eq!(bus.return_delay(3), Some(Duration::ZERO));
+    assert!(matches!(
+        bus.set_return_delay(3, Duration::from_millis(1)),
+        Err(BusError::Request(_))
+    ));
+}
+
+#[test]
+fn sync_and_bulk_read_retries_fetch_only_the_failed_devices() {
+    let (robot, mut bus) = robot();
+    bus.config_mut().retry.sync_read = 1;
+    robot.inject(Fault::GarbleCrc { id: 6 }).unwrap();
+    let before = bus.stats();
+    {
+        let r = bus
+            .sync_read(mx::STATE_BLOCK_ADDRESS, mx::STATE_BLOCK_LEN, &SERVOS)
+            .unwrap();
+        assert!(r.all_ok(), "{:?}", r.errors().collect::<Vec<_>>());
+        assert_eq!(r.len(), 12);
+    }
+    let after = bus.stats();
+    assert_eq!(after.retries - before.retries, 1);
+    assert_eq!(after.transactions - before.transactions, 2);
+    // The retry asked only ID 6: one 11 + 23 byte reply more than a clean read.
+    assert_eq!(
+        after.bytes_read - before.bytes_read,
+        13 * (11 + u64::from(mx::STATE_BLOCK_LEN))
+    );
+
+    robot
+        .inject(Fault::Silence {
+            id: BOARD,
+            silent: true,
+        })
+        .unwrap();
+    let entries = [
+        BulkReadEntry {
+            id: 1,
+            address: 132,
+            length: 4,
+        },
+        BulkReadEntry {
+            id: BOARD,
+            address: 128,
+            length: 47,
+        },
+    ];
+    let before = bus.stats();
+    {
+        let r = bus.bulk_read(&entries).unwrap();
+        assert!(r.get(1).unwrap().is_ok());
+        assert!(matches!(
+            r.get(BOARD),
+            Some(Err(BusError::Timeout { id: BOARD }))
+        ));
+    }
+    assert_eq!(bus.stats().retries - before.retries, 1);
+    robot
+        .inject(Fault::Silence {
+            id: BOARD,
+            silent: false,
+        })
+        .unwrap();
+    assert!(bus.bulk_read(&entries).unwrap().all_ok());
+}

@@ -897,10 +897,16 @@ impl<T: Transport> DynamixelBus<T> {
         // A write that changes the reply rules may be answered under the old or the new ones.
         let optional =
             effects.status_return_level.is_some_and(|l| l < 2) || effects.new_id.is_some();
+        // The reply may come after the old or the new Return Delay Time: wait for the longer.
+        let old_delay = self.profile(id).return_delay;
         if let (Some(new), Some(p)) = (effects.return_delay, self.profile_mut(id)) {
-            p.return_delay = Some(p.return_delay.unwrap_or(MAX_RETURN_DELAY).max(new));
+            p.return_delay = Some(old_delay.unwrap_or(MAX_RETURN_DELAY).max(new));
         }
-        self.single(id, len, address, 0, self.config.retry.write, optional)?;
+        let sent = self.single(id, len, address, 0, self.config.retry.write, optional);
+        if let Some(p) = self.profile_mut(id) {
+            p.return_delay = old_delay;
+        }
+        sent?;
         let ok = self
             .single
             .entries
