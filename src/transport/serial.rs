@@ -8,6 +8,9 @@ use serialport::{ClearBuffer, DataBits, FlowControl, Parity, SerialPort, StopBit
 
 use super::{Transport, TransportError};
 
+/// How long a write may wait for room in the output buffer (a 1 KiB packet takes 10 ms at 1 Mbaud).
+const WRITE_TIMEOUT: Duration = Duration::from_millis(100);
+
 /// A serial port opened 8N1, exclusively, at a fixed baud rate.
 pub struct SerialTransport {
     port: TTYPort,
@@ -99,6 +102,11 @@ pub fn latency_timer_ms(device: &str) -> Option<u32> {
 
 impl Transport for SerialTransport {
     fn write_all(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
+        // The port has one timeout for both directions; the last read may have left it at a few
+        // µs, which would fail a write whenever the output buffer is momentarily full.
+        self.port
+            .set_timeout(WRITE_TIMEOUT)
+            .map_err(|e| open_error(&self.device, e))?;
         self.port.write_all(bytes).map_err(|e| self.io_error(e))
     }
 
