@@ -806,7 +806,7 @@ impl<T: Transport> DynamixelBus<T> {
     /// 0 no reply is awaited. An alert becomes [`BusError::HardwareAlert`] (the write was executed).
     ///
     /// A broadcast reaches the actuator board too, whose table differs from the servos' (MX 68,
-    /// Status Return Level, is the board's Channel Enable[4]): prefer a Sync Write to the servo IDs.
+    /// Status Return Level, is the board's Channel Enable\[4\]): prefer a Sync Write to the servo IDs.
     pub fn write(&mut self, id: u8, address: u16, data: &[u8]) -> Result<(), BusError> {
         let answered = self.write_transaction(id, address, data, false)?;
         if answered {

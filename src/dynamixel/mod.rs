@@ -19,8 +19,8 @@
 //! does not wait for replies a device will not send.
 //!
 //! Broadcast writes reach every device, the actuator board included, and its control table is not
-//! the servos' (MX address 68, Status Return Level, is the board's Channel Enable[4]; MX 64, Torque
-//! Enable, is its Channel Enable[0]). Address the servos with a Sync Write instead.
+//! the servos' (MX address 68, Status Return Level, is the board's Channel Enable\[4\]; MX 64, Torque
+//! Enable, is its Channel Enable\[0\]). Address the servos with a Sync Write instead.
 //!
 //! Robustness: the input is cleared before every transaction; packets that are not the awaited reply
 //! (wrong ID, stale) are discarded and counted; a Sync Read in which one device stays silent returns
