@@ -3,9 +3,11 @@
 //! See the README for the layout; each module holds one layer of the stack.
 #![forbid(unsafe_code)]
 
+pub mod actuators;
 pub mod config;
 pub mod daemon;
 pub mod decode;
+pub mod dynamixel;
 pub mod evolution;
 pub mod gait;
 pub mod imu;

@@ -4,3 +4,5 @@ pub mod calibrate;
 pub mod config;
 pub mod decode;
 pub mod gait;
+pub mod scan;
+pub mod sim;
