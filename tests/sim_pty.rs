@@ -9,6 +9,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use dyret::dynamixel::{BusConfig, DeviceModel, DynamixelBus};
+use dyret::imu::{Mti30, MtiOptions};
 use dyret::transport::serial::SerialTransport;
 use dyret::transport::Transport;
 use dyret_firmware_protocol::control_table::mx;
@@ -119,8 +120,21 @@ fn serial_transport_and_dyret_scan_talk_to_the_simulator() {
         }
     }
 
-    // The IMU pty opens like a serial port (silent until the MTi-30 emulation is on its line).
-    let mut imu = SerialTransport::open(&imu_path, 115_200).expect("open the IMU pty");
-    let mut buf = [0u8; 64];
-    let _ = imu.read(&mut buf, Duration::from_millis(20)).expect("read");
+    // The IMU pty carries the emulated MTi-30: the real driver brings it up over the serial
+    // transport and samples stream at 100 Hz, level at rest.
+    let imu = SerialTransport::open(&imu_path, 115_200).expect("open the IMU pty");
+    let mut mti = Mti30::open(imu, None, MtiOptions::default()).expect("bring up the MTi-30");
+    let mut samples = Vec::new();
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    while samples.len() < 20 && std::time::Instant::now() < deadline {
+        if let Ok(s) = mti.next_sample(Duration::from_millis(500)) {
+            samples.push(s);
+        }
+    }
+    assert!(samples.len() >= 20, "only {} IMU samples", samples.len());
+    for w in samples.windows(2) {
+        assert!(w[1].sensor_time_s > w[0].sensor_time_s);
+    }
+    let last = samples[samples.len() - 1];
+    assert!((last.acceleration_m_s2[2] - 9.81).abs() < 0.2, "{last:?}");
 }

@@ -17,17 +17,17 @@ use dyret_sim::clock::SimTime;
 use dyret_sim::{PortKind, SimPort};
 use serialport::{SerialPort, TTYPort};
 
-/// The long help of `dyret sim` (says what the IMU pseudo-terminal does until the MTi-30 exists).
+/// The long help of `dyret sim`.
 pub const LONG_ABOUT: &str = "Runs the simulated DyRET (12 MX servos at IDs 0-11, the actuator \
-board at ID 20, on the kinematic plant) in real time.
+board at ID 20 and an MTi-30 IMU, on the kinematic plant) in real time.
 
 With --pty, its servo bus and its IMU line are each put on a pseudo-terminal; one JSON line \
 {\"servo_bus\": \"/dev/pts/N\", \"imu\": \"/dev/pts/M\"} is printed on stdout, then the simulator \
 serves until killed. The paths behave like serial ports: any baud-rate setting is accepted (the \
 simulated bus runs at 1 Mbaud whatever the setting), and they can be closed and reopened.
 
-The IMU pseudo-terminal passes bytes to and from the simulator's IMU line; while no MTi-30 \
-emulation is on that line it stays silent.";
+The IMU pseudo-terminal carries the emulated MTi-30 at 115200 baud: it sends WakeUp at power-up \
+and, unless a host answers WakeUpAck, streams MTData2 at 100 Hz.";
 
 /// Arguments of `dyret sim`.
 #[derive(clap::Args, Debug)]
@@ -49,7 +49,8 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     if !args.pty {
         anyhow::bail!("only `dyret sim --pty` exists so far");
     }
-    let robot = SimRobot::dyret();
+    // The MtiHandle (fault injection) is not needed when serving a pty.
+    let (robot, _mti) = SimRobot::dyret_with_default_mti();
     let servo = Pty::open("servo bus")?;
     let imu = Pty::open("IMU")?;
     let line = serde_json::json!({ "servo_bus": servo.path, "imu": imu.path });
