@@ -11,7 +11,6 @@ use std::time::Duration;
 use dyret::dynamixel::{BusConfig, DeviceModel, DynamixelBus};
 use dyret::imu::{Mti30, MtiOptions};
 use dyret::transport::serial::SerialTransport;
-use dyret::transport::Transport;
 use dyret_firmware_protocol::control_table::mx;
 
 /// Kills the simulator however the test ends.
