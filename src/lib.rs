@@ -5,4 +5,5 @@
 
 pub mod decode;
 pub mod evolution;
+pub mod supervisor;
 pub mod transport;

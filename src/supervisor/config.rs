@@ -1,0 +1,372 @@
+//! What an experiment is: everything that decides its result, saved as `config.json`.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::evolution::{
+    population_for_complexity, ConfigError as EngineConfigError, FitnessConfig, MutationConfig,
+    Nsga2Config,
+};
+
+/// Genes of the gait controller (paper §3.2): 11 spline, wag phase, 2 wag amplitudes, lift
+/// duration, frequency.
+pub const GAIT_GENES: usize = 16;
+/// Extra genes when morphology is evolved: femur and tibia extension, the last two genes.
+pub const MORPHOLOGY_GENES: usize = 2;
+/// Femur extension at gene value 1 (the gene maps linearly from 0 mm).
+pub const FEMUR_MAX_MM: f64 = 50.0;
+/// Tibia extension at gene value 1 (the gene maps linearly from 0 mm).
+pub const TIBIA_MAX_MM: f64 = 95.0;
+
+/// How long one evaluation runs: until the robot has walked `distance_m` forward or `timeout_s`
+/// has passed, whichever comes first (paper §3.3: 1 m or 10 s).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EvalSpec {
+    /// Forward distance that ends the evaluation, in metres.
+    pub distance_m: f64,
+    /// Time that ends the evaluation, in seconds.
+    pub timeout_s: f64,
+}
+
+impl Default for EvalSpec {
+    /// The paper's 1 m or 10 s.
+    fn default() -> Self {
+        Self {
+            distance_m: 1.0,
+            timeout_s: 10.0,
+        }
+    }
+}
+
+/// Where the forward displacement (the speed objective) comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PositionSource {
+    /// The simulator's ground truth, in the samples' `forward_m`.
+    #[default]
+    SimGroundTruth,
+    /// The distance the operator measures and enters at the reset prompt
+    /// ([`Operator::distance_walked_m`](super::Operator::distance_walked_m)). The control loop
+    /// cannot see the distance, so only the timeout ends an evaluation.
+    Operator,
+    /// A motion capture system behind the [`MotionCapture`](super::MotionCapture) trait.
+    MotionCapture,
+}
+
+/// What happens when an evaluation faults (overheating, lost communication, a stuck actuator…).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RetryPolicy {
+    /// Automatic retries of the same individual after a fault; the next fault goes to the operator.
+    pub max_retries: u32,
+    /// Whether a fall is scored as the paper does (speed 0, stability −1) or treated as a fault.
+    pub fall: FallPolicy,
+}
+
+impl Default for RetryPolicy {
+    /// Two automatic retries; falls scored as in the paper.
+    fn default() -> Self {
+        Self {
+            max_retries: 2,
+            fall: FallPolicy::Score,
+        }
+    }
+}
+
+/// What a fall means.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FallPolicy {
+    /// A valid evaluation with the fall fitness (speed 0, stability −1), as in the paper.
+    #[default]
+    Score,
+    /// A fault, retried per the policy.
+    Fault,
+}
+
+/// One experiment: a run of NSGA-II on the robot or in simulation. Everything here decides the
+/// result; nothing else does (not the timing, not interruptions, not the order of retries).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    /// Names the experiment and its directory under the state directory: 1–64 characters of
+    /// `[A-Za-z0-9._-]`, not starting with a dot.
+    pub id: String,
+    /// Free text for the researcher (not used by the run).
+    #[serde(default)]
+    pub description: String,
+    /// Gait complexity in [0, 1] (paper §3.2).
+    pub complexity: f64,
+    /// Evaluation budget: kept evaluations (discarded and faulted ones do not count). A
+    /// multiple of the population, so the run ends on a complete generation.
+    pub evaluations: u64,
+    /// Population size; `None` takes the paper's size for the complexity.
+    #[serde(default)]
+    pub population: Option<usize>,
+    /// Seed of the engine's RNG.
+    pub seed: u64,
+    /// Whether the femur and tibia lengths are evolved (two extra genes, last in the genotype).
+    #[serde(default)]
+    pub morphology: bool,
+    /// When an evaluation ends.
+    #[serde(default)]
+    pub evaluation: EvalSpec,
+    /// Where the forward displacement comes from.
+    #[serde(default)]
+    pub position_source: PositionSource,
+    /// What a fault leads to.
+    #[serde(default)]
+    pub retry: RetryPolicy,
+    /// Fitness parameters.
+    #[serde(default)]
+    pub fitness: FitnessConfig,
+    /// Mutation operator (default: the paper's σ = 1/6 on every gene, reflected).
+    #[serde(default)]
+    pub mutation: MutationConfig,
+}
+
+/// An unusable experiment configuration.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ConfigError {
+    /// The id cannot name a directory.
+    #[error(
+        "experiment id {0:?} must be 1-64 characters of [A-Za-z0-9._-], not starting with '.'"
+    )]
+    Id(String),
+    /// Complexity outside [0, 1] or NaN.
+    #[error("complexity must be in [0, 1], got {0}")]
+    Complexity(f64),
+    /// No evaluations.
+    #[error("the evaluation budget must be at least one generation ({population}), got {budget}")]
+    BudgetTooSmall {
+        /// The budget.
+        budget: u64,
+        /// The population size.
+        population: usize,
+    },
+    /// The budget would end in the middle of a generation.
+    #[error("the evaluation budget {budget} is not a multiple of the population {population}")]
+    BudgetNotMultiple {
+        /// The budget.
+        budget: u64,
+        /// The population size.
+        population: usize,
+    },
+    /// A non-positive or non-finite evaluation length.
+    #[error(
+        "evaluation distance and timeout must be finite and > 0, got {distance_m} m, {timeout_s} s"
+    )]
+    EvalSpec {
+        /// Distance.
+        distance_m: f64,
+        /// Timeout.
+        timeout_s: f64,
+    },
+    /// Bad fitness parameters.
+    #[error("fitness: alpha must be finite and >= 0 and min_samples >= 2")]
+    Fitness,
+    /// The engine refuses the population or mutation settings.
+    #[error("engine: {0}")]
+    Engine(#[from] EngineConfigError),
+}
+
+impl ExperimentConfig {
+    /// An experiment with the paper's settings for everything not given: population from the
+    /// complexity, 1 m or 10 s, simulated ground truth, two retries, no morphology.
+    pub fn new(id: impl Into<String>, complexity: f64, evaluations: u64, seed: u64) -> Self {
+        Self {
+            id: id.into(),
+            description: String::new(),
+            complexity,
+            evaluations,
+            population: None,
+            seed,
+            morphology: false,
+            evaluation: EvalSpec::default(),
+            position_source: PositionSource::default(),
+            retry: RetryPolicy::default(),
+            fitness: FitnessConfig::default(),
+            mutation: MutationConfig::default(),
+        }
+    }
+
+    /// Genes per genotype: 16, or 18 with morphology.
+    pub fn genotype_len(&self) -> usize {
+        GAIT_GENES + if self.morphology { MORPHOLOGY_GENES } else { 0 }
+    }
+
+    /// The population size: as configured, else the paper's for the complexity.
+    pub fn population_size(&self) -> Result<usize, ConfigError> {
+        match self.population {
+            Some(p) => Ok(p),
+            None => population_for_complexity(self.complexity)
+                .map_err(|_| ConfigError::Complexity(self.complexity)),
+        }
+    }
+
+    /// Generations the budget buys.
+    pub fn generations(&self) -> Result<u64, ConfigError> {
+        Ok(self.evaluations / self.population_size()? as u64)
+    }
+
+    /// The engine configuration this experiment runs.
+    pub fn engine_config(&self) -> Result<Nsga2Config, ConfigError> {
+        let mut cfg = Nsga2Config::new(self.population_size()?, self.genotype_len());
+        cfg.mutation = self.mutation;
+        Ok(cfg)
+    }
+
+    /// Checks every setting.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !valid_id(&self.id) {
+            return Err(ConfigError::Id(self.id.clone()));
+        }
+        if !(0.0..=1.0).contains(&self.complexity) {
+            return Err(ConfigError::Complexity(self.complexity));
+        }
+        let engine = self.engine_config()?;
+        engine.validate()?;
+        let population = engine.population_size;
+        if self.evaluations < population as u64 {
+            return Err(ConfigError::BudgetTooSmall {
+                budget: self.evaluations,
+                population,
+            });
+        }
+        if self.evaluations % population as u64 != 0 {
+            return Err(ConfigError::BudgetNotMultiple {
+                budget: self.evaluations,
+                population,
+            });
+        }
+        let EvalSpec {
+            distance_m,
+            timeout_s,
+        } = self.evaluation;
+        if !(distance_m.is_finite() && distance_m > 0.0 && timeout_s.is_finite() && timeout_s > 0.0)
+        {
+            return Err(ConfigError::EvalSpec {
+                distance_m,
+                timeout_s,
+            });
+        }
+        if !(self.fitness.alpha.is_finite() && self.fitness.alpha >= 0.0)
+            || self.fitness.min_samples < 2
+        {
+            return Err(ConfigError::Fitness);
+        }
+        Ok(())
+    }
+}
+
+fn valid_id(id: &str) -> bool {
+    (1..=64).contains(&id.len())
+        && !id.starts_with('.')
+        && id
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'.' | b'_' | b'-'))
+}
+
+/// Total leg extension in mm that a genotype asks for (femur + tibia), or `None` without
+/// morphology genes. Used to order a generation so the slow linear actuators move little.
+pub fn leg_extension_mm(genotype: &[f64], morphology: bool) -> Option<f64> {
+    if !morphology || genotype.len() < GAIT_GENES + MORPHOLOGY_GENES {
+        return None;
+    }
+    let femur = genotype[genotype.len() - 2] * FEMUR_MAX_MM;
+    let tibia = genotype[genotype.len() - 1] * TIBIA_MAX_MM;
+    Some(femur + tibia)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_defaults() {
+        let c = ExperimentConfig::new("real-0.2", 0.2, 64, 1);
+        c.validate().unwrap();
+        assert_eq!(c.population_size().unwrap(), 16);
+        assert_eq!(c.genotype_len(), 16);
+        assert_eq!(c.generations().unwrap(), 4);
+        assert_eq!(c.evaluation, EvalSpec::default());
+        let mut m = c.clone();
+        m.morphology = true;
+        assert_eq!(m.genotype_len(), 18);
+    }
+
+    #[test]
+    fn json_round_trip_and_defaults() {
+        let c = ExperimentConfig::new("a", 0.0, 64, 7);
+        let json = serde_json::to_string(&c).unwrap();
+        let back: ExperimentConfig = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, c);
+        let minimal: ExperimentConfig =
+            serde_json::from_str(r#"{"id":"b","complexity":0.0,"evaluations":8,"seed":1}"#)
+                .unwrap();
+        minimal.validate().unwrap();
+        assert_eq!(minimal.retry, RetryPolicy::default());
+        assert!(
+            serde_json::from_str::<ExperimentConfig>(
+                r#"{"id":"b","complexity":0.0,"evaluations":8,"seed":1,"typo":1}"#
+            )
+            .is_err(),
+            "unknown fields are refused, so a typo cannot silently change an experiment"
+        );
+    }
+
+    #[test]
+    fn validation_errors_are_typed() {
+        let ok = ExperimentConfig::new("x", 0.0, 64, 1);
+        let with = |f: &dyn Fn(&mut ExperimentConfig)| {
+            let mut c = ok.clone();
+            f(&mut c);
+            c.validate().unwrap_err()
+        };
+        assert!(matches!(
+            with(&|c| c.id = String::new()),
+            ConfigError::Id(_)
+        ));
+        assert!(matches!(
+            with(&|c| c.id = "../x".into()),
+            ConfigError::Id(_)
+        ));
+        assert!(matches!(
+            with(&|c| c.id = ".hidden".into()),
+            ConfigError::Id(_)
+        ));
+        assert!(matches!(
+            with(&|c| c.complexity = f64::NAN),
+            ConfigError::Complexity(_)
+        ));
+        assert!(matches!(
+            with(&|c| c.evaluations = 4),
+            ConfigError::BudgetTooSmall { .. }
+        ));
+        assert!(matches!(
+            with(&|c| c.evaluations = 65),
+            ConfigError::BudgetNotMultiple { .. }
+        ));
+        assert!(matches!(
+            with(&|c| c.evaluation.timeout_s = 0.0),
+            ConfigError::EvalSpec { .. }
+        ));
+        assert!(matches!(
+            with(&|c| c.population = Some(1)),
+            ConfigError::Engine(_)
+        ));
+        assert!(matches!(
+            with(&|c| c.fitness.min_samples = 1),
+            ConfigError::Fitness
+        ));
+    }
+
+    #[test]
+    fn leg_extension_uses_the_last_two_genes() {
+        let mut g = vec![0.0; 18];
+        g[16] = 0.5;
+        g[17] = 1.0;
+        assert_eq!(leg_extension_mm(&g, true), Some(25.0 + 95.0));
+        assert_eq!(leg_extension_mm(&g, false), None);
+        assert_eq!(leg_extension_mm(&g[..16], true), None);
+    }
+}

@@ -1,0 +1,32 @@
+//! Experiments: real-world (or simulated) evolution of DyRET's gaits with NSGA-II, pausing for
+//! the operator to reset the robot, journaled so that a killed run resumes exactly.
+//!
+//! - [`config`]: [`ExperimentConfig`], what decides an experiment's result
+//! - [`journal`]: the experiment directory, the append-only fsync'd journal, sample files,
+//!   `summary.json`
+//! - [`run`]: the [`Evaluator`] and [`Operator`] traits and the [`Supervisor`]
+//! - [`fault`]: [`EvalFault`], why an attempt is invalid
+//! - [`fake`]: a deterministic fake robot for tests and the hidden `dyret __fake-experiment`
+//!
+//! The guarantee (see `docs/journal.md`): the result depends only on the configuration, the seed
+//! and the fitness values — never on when or how often the run was interrupted, retried or
+//! paused. A process killed at any moment resumes from the journal without losing or repeating
+//! a finished evaluation.
+
+pub mod config;
+pub mod fake;
+pub mod fault;
+pub mod journal;
+pub mod run;
+
+pub use config::{EvalSpec, ExperimentConfig, FallPolicy, PositionSource, RetryPolicy};
+pub use fault::EvalFault;
+pub use journal::{Entry, EvaluationRecord, SampleRecord, Summary, SummaryMember};
+pub use run::{
+    evaluation_order, list_experiments, show_experiment, AutomaticOperator, Context,
+    EvaluationOutcome, Evaluator, ExperimentListing, ExperimentView, MotionCapture, Operator,
+    OperatorAction, RunEnd, Status, Supervisor, SupervisorError, Verdict,
+};
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,1284 @@
+//! The supervisor: runs an experiment against an [`Evaluator`] and an [`Operator`], journaling
+//! every step so that a killed run resumes exactly.
+//!
+//! Every decision is journaled *before* it takes effect, and the in-memory state changes only by
+//! [`RunState::apply`] of a journaled entry. Replaying the journal therefore rebuilds the state
+//! the run had after its last durable line, whatever the moment of the crash.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use super::config::{
+    leg_extension_mm, ConfigError, EvalSpec, ExperimentConfig, FallPolicy, PositionSource,
+};
+use super::fault::EvalFault;
+use super::journal::{
+    read_journal, read_json, truncate_torn, write_atomic, write_samples, Decider, Entry,
+    EvaluationRecord, ExperimentDir, JournalError, JournalWriter, RawSummary, SampleRecord, Stage,
+    Summary, SummaryMember, Timings,
+};
+use crate::evolution::{
+    evaluate as score, hypervolume_2d_max, Candidate, Evaluation, GaitFitness, Nsga2, Sample,
+    TellOutcome, PAPER_REFERENCE,
+};
+
+/// What the operator (or the retry policy) decides at a prompt.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OperatorAction {
+    /// Go on: at a reset prompt, the robot is reset, evaluate; after an evaluation, keep its
+    /// result; after a fault, try again.
+    Continue,
+    /// Do it again: at a reset prompt, prepare again (leg lengths, start pose); after an
+    /// evaluation or a fault, drop the result and evaluate the same individual again.
+    Retry,
+    /// Give this individual back to the engine, which re-issues the same genotype under a new
+    /// id; any result of it is dropped. Nothing is lost: it is evaluated again.
+    Discard,
+    /// Let the servos cool down (torque off until temperatures are safe), then prompt again.
+    CoolDown,
+    /// Reboot the servos, then prompt again.
+    RestartServos,
+    /// Home the linear actuators again, then prompt again.
+    RehomeActuators,
+    /// Pause until the operator resumes.
+    Pause,
+    /// End a pause (elsewhere the same as `Continue`).
+    Resume,
+    /// Stop the run now, cleanly; [`Supervisor::resume`] continues where it stopped.
+    Abort,
+}
+
+impl OperatorAction {
+    fn is_maintenance(self) -> bool {
+        matches!(
+            self,
+            OperatorAction::CoolDown
+                | OperatorAction::RestartServos
+                | OperatorAction::RehomeActuators
+        )
+    }
+}
+
+/// What an evaluation returns: the samples the control loop recorded and what the gait was.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvaluationOutcome {
+    /// The samples, in time order.
+    pub samples: Vec<SampleRecord>,
+    /// Whether the robot fell.
+    pub fell: bool,
+    /// The gait parameters the genotype mapped to (journaled as given).
+    pub phenotype: serde_json::Value,
+}
+
+/// The robot (real or simulated) as the supervisor drives it.
+pub trait Evaluator {
+    /// Sets the leg lengths for `genotype` and moves to the start pose.
+    fn prepare(&mut self, genotype: &[f64], spec: &EvalSpec) -> Result<(), EvalFault>;
+    /// Walks the gait until the distance or the timeout of `spec`, recording samples.
+    fn evaluate(
+        &mut self,
+        genotype: &[f64],
+        spec: &EvalSpec,
+    ) -> Result<EvaluationOutcome, EvalFault>;
+    /// Torque off and wait until every temperature is safe again.
+    fn cool_down(&mut self) -> Result<(), EvalFault> {
+        Ok(())
+    }
+    /// Reboots the servos and restores their settings.
+    fn restart_servos(&mut self) -> Result<(), EvalFault> {
+        Ok(())
+    }
+    /// Homes the linear actuators (retract to the limit switches).
+    fn rehome_actuators(&mut self) -> Result<(), EvalFault> {
+        Ok(())
+    }
+}
+
+/// A motion capture system measuring the forward displacement of an evaluation.
+pub trait MotionCapture {
+    /// Marks the start position (called just before the evaluation).
+    fn start(&mut self) -> Result<(), EvalFault>;
+    /// Forward displacement since [`MotionCapture::start`], in metres.
+    fn forward_displacement_m(&mut self) -> Result<f64, EvalFault>;
+}
+
+/// What a prompt is about.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Context {
+    /// The experiment id.
+    pub experiment: String,
+    /// The generation being evaluated.
+    pub generation: u64,
+    /// The candidate id.
+    pub id: u64,
+    /// Its genes.
+    pub genotype: Vec<f64>,
+    /// Total leg extension it asks for (with morphology).
+    pub leg_extension_mm: Option<f64>,
+    /// Kept evaluations so far.
+    pub evaluations: u64,
+    /// The budget.
+    pub budget: u64,
+    /// Consecutive faults of this individual.
+    pub faults_in_a_row: u32,
+}
+
+/// The result an operator judges after an evaluation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Verdict<'a> {
+    /// The evaluation ran and was scored.
+    Evaluated(&'a EvaluationRecord),
+    /// It faulted and the retry policy is exhausted.
+    Fault(&'a EvalFault),
+}
+
+/// The person at the robot (or a script, or the automatic operator of the simulator).
+pub trait Operator {
+    /// The robot is at the start pose for `ctx`: reset it and confirm (`Continue`), or act.
+    fn await_reset(&mut self, ctx: &Context) -> OperatorAction;
+    /// An evaluation ended: keep it (`Continue`), or act.
+    fn after_evaluation(&mut self, ctx: &Context, verdict: Verdict<'_>) -> OperatorAction;
+    /// The run is paused: return `Resume` to go on (or `Abort`, or a maintenance action).
+    fn paused(&mut self, _ctx: &Context) -> OperatorAction {
+        OperatorAction::Resume
+    }
+    /// With [`PositionSource::Operator`]: the forward distance walked, in metres, measured at
+    /// the reset; `None` if it could not be measured.
+    fn distance_walked_m(&mut self, _ctx: &Context) -> Option<f64> {
+        None
+    }
+}
+
+/// The operator of simulated runs: confirms every reset, keeps every result, and answers a
+/// fault the policy could not fix with `on_fault` (default `Abort`: a deterministic fault would
+/// otherwise loop forever; the experiment stays resumable).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AutomaticOperator {
+    /// The answer to a fault the retry policy gave up on.
+    pub on_fault: OperatorAction,
+}
+
+impl Default for AutomaticOperator {
+    fn default() -> Self {
+        Self {
+            on_fault: OperatorAction::Abort,
+        }
+    }
+}
+
+impl Operator for AutomaticOperator {
+    fn await_reset(&mut self, _ctx: &Context) -> OperatorAction {
+        OperatorAction::Continue
+    }
+    fn after_evaluation(&mut self, _ctx: &Context, verdict: Verdict<'_>) -> OperatorAction {
+        match verdict {
+            Verdict::Evaluated(_) => OperatorAction::Continue,
+            Verdict::Fault(_) => self.on_fault,
+        }
+    }
+}
+
+/// Where an experiment stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// In progress (or interrupted: a process died while it ran).
+    Running,
+    /// Paused by the operator.
+    Paused,
+    /// Stopped by the operator; resumable.
+    Aborted,
+    /// The budget is spent.
+    Finished,
+}
+
+/// How a call to [`Supervisor::run`] ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunEnd {
+    /// The experiment is complete.
+    Finished(Summary),
+    /// The operator aborted; [`Supervisor::resume`] (or `run` again) continues.
+    Aborted,
+}
+
+/// A supervisor failure. Faults of the robot are not errors (they are journaled and handled);
+/// these are problems with the files or the journal itself.
+#[derive(Debug, Error)]
+pub enum SupervisorError {
+    /// The configuration is unusable.
+    #[error("experiment configuration: {0}")]
+    Config(#[from] ConfigError),
+    /// A file or journal problem.
+    #[error(transparent)]
+    Journal(#[from] JournalError),
+    /// `create` found an experiment already there.
+    #[error("{0}: an experiment already exists there")]
+    AlreadyExists(PathBuf),
+    /// No `config.json` in the directory.
+    #[error("{0}: not an experiment directory (no config.json)")]
+    NotAnExperiment(PathBuf),
+    /// `open_or_create` found an experiment with another configuration under the same id.
+    #[error("{0}: holds an experiment with a different configuration")]
+    ConfigMismatch(PathBuf),
+    /// The journal's lines contradict each other or the engine.
+    #[error("{path}:{line}: journal does not replay: {reason}")]
+    Replay {
+        /// The journal.
+        path: PathBuf,
+        /// 1-based line number.
+        line: u64,
+        /// What did not match.
+        reason: String,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Pending {
+    Result(Box<EvaluationRecord>),
+    Fault(EvalFault),
+}
+
+/// The replayable state of an experiment: exactly what the journal's lines imply.
+#[derive(Debug, Clone)]
+struct RunState {
+    config: ExperimentConfig,
+    engine: Nsga2,
+    started: bool,
+    generation: u64,
+    /// The individuals of the generation still to evaluate, in order; the front one is current.
+    queue: VecDeque<Candidate>,
+    next_attempt: u64,
+    open_attempt: Option<(u64, u64)>,
+    pending: Option<Pending>,
+    faults_in_a_row: u32,
+    attempts: u64,
+    discarded: u64,
+    faults: u64,
+    status: Status,
+    /// (genotype, objectives) of every kept evaluation, for the front so far.
+    kept: Vec<(Vec<f64>, [f64; 2])>,
+}
+
+impl RunState {
+    fn new(config: ExperimentConfig) -> Result<Self, SupervisorError> {
+        config.validate()?;
+        let engine = Nsga2::new(config.engine_config()?, config.seed)
+            .map_err(|e| SupervisorError::Config(ConfigError::Engine(e)))?;
+        Ok(Self {
+            config,
+            engine,
+            started: false,
+            generation: 0,
+            queue: VecDeque::new(),
+            next_attempt: 0,
+            open_attempt: None,
+            pending: None,
+            faults_in_a_row: 0,
+            attempts: 0,
+            discarded: 0,
+            faults: 0,
+            status: Status::Running,
+            kept: Vec::new(),
+        })
+    }
+
+    fn front_id(&self) -> Result<u64, String> {
+        self.queue
+            .front()
+            .map(|c| c.id)
+            .ok_or_else(|| "no individual is being evaluated".to_string())
+    }
+
+    fn expect_front(&self, id: u64) -> Result<(), String> {
+        let front = self.front_id()?;
+        if front != id {
+            return Err(format!(
+                "entry is about id {id}, the current one is {front}"
+            ));
+        }
+        Ok(())
+    }
+
+    /// The effect of one journal entry. An `Err` means the journal contradicts itself.
+    fn apply(&mut self, entry: &Entry) -> Result<(), String> {
+        match entry {
+            Entry::ExperimentStarted {
+                population,
+                genotype_len,
+                ..
+            } => {
+                let cfg = self.engine.config();
+                if (*population, *genotype_len) != (cfg.population_size, cfg.genotype_len) {
+                    return Err("population or genotype length differ from config.json".into());
+                }
+                self.started = true;
+            }
+            Entry::ExperimentResumed { .. } => {
+                if self.status == Status::Aborted {
+                    // The operator stopped and came back: the retry policy starts afresh.
+                    self.status = Status::Running;
+                    self.faults_in_a_row = 0;
+                }
+            }
+            Entry::GenerationAsked {
+                generation,
+                order,
+                engine,
+            } => {
+                if !self.queue.is_empty() || self.pending.is_some() {
+                    return Err("a generation was asked before the last one was done".into());
+                }
+                let mut snapshot =
+                    Nsga2::from_json(&engine.to_string()).map_err(|e| e.to_string())?;
+                if snapshot != self.engine {
+                    return Err(format!(
+                        "the engine snapshot of generation {generation} differs from the replayed engine"
+                    ));
+                }
+                if snapshot.generation() != *generation {
+                    return Err(format!(
+                        "snapshot is of generation {}, entry says {generation}",
+                        snapshot.generation()
+                    ));
+                }
+                let mut asked = snapshot.ask();
+                let mut queue = VecDeque::with_capacity(asked.len());
+                for id in order {
+                    let i = asked
+                        .iter()
+                        .position(|c| c.id == *id)
+                        .ok_or_else(|| format!("order names id {id}, which was not asked"))?;
+                    queue.push_back(asked.swap_remove(i));
+                }
+                if !asked.is_empty() {
+                    return Err("order leaves out asked individuals".into());
+                }
+                self.engine = snapshot;
+                self.generation = *generation;
+                self.queue = queue;
+                self.faults_in_a_row = 0;
+            }
+            Entry::EvaluationStarted { attempt, id } => {
+                self.expect_front(*id)?;
+                if self.pending.is_some() || self.open_attempt.is_some() {
+                    return Err("an attempt started while another was undecided".into());
+                }
+                self.open_attempt = Some((*attempt, *id));
+                self.next_attempt = attempt + 1;
+                self.attempts += 1;
+            }
+            Entry::EvaluationResult(rec) => {
+                self.expect_front(rec.id)?;
+                if self.open_attempt != Some((rec.attempt, rec.id)) {
+                    return Err(format!(
+                        "result of attempt {} that is not open",
+                        rec.attempt
+                    ));
+                }
+                if self.queue.front().map(|c| &c.genotype) != Some(&rec.genotype) {
+                    return Err("the result's genotype is not the candidate's".into());
+                }
+                self.open_attempt = None;
+                self.pending = Some(Pending::Result(Box::new(rec.clone())));
+            }
+            Entry::Fault {
+                id, attempt, fault, ..
+            } => {
+                self.expect_front(*id)?;
+                if let Some(a) = attempt {
+                    if self.open_attempt != Some((*a, *id)) {
+                        return Err(format!("fault of attempt {a} that is not open"));
+                    }
+                }
+                self.open_attempt = None;
+                self.pending = Some(Pending::Fault(fault.clone()));
+                self.faults += 1;
+                self.faults_in_a_row += 1;
+            }
+            Entry::Action {
+                id,
+                stage,
+                action,
+                by,
+                new_id,
+            } => {
+                self.expect_front(*id)?;
+                self.apply_action(*id, *stage, *action, *by, *new_id)?;
+            }
+            Entry::Maintenance { id, .. } => self.expect_front(*id)?,
+            Entry::ExperimentFinished { .. } => {
+                if !self.queue.is_empty() || self.engine.evaluations() < self.config.evaluations {
+                    return Err("finished before the budget was spent".into());
+                }
+                self.status = Status::Finished;
+            }
+        }
+        Ok(())
+    }
+
+    fn apply_action(
+        &mut self,
+        id: u64,
+        stage: Stage,
+        action: OperatorAction,
+        by: Decider,
+        new_id: Option<u64>,
+    ) -> Result<(), String> {
+        use OperatorAction as A;
+        match action {
+            A::Pause => self.status = Status::Paused,
+            A::Resume if stage == Stage::Paused => self.status = Status::Running,
+            A::Abort => self.status = Status::Aborted,
+            A::Discard => {
+                self.engine.discard(id).map_err(|e| e.to_string())?;
+                let again = self.engine.ask();
+                match (again.as_slice(), new_id) {
+                    ([c], Some(n)) if c.id == n => {
+                        self.queue[0] = c.clone();
+                    }
+                    _ => return Err(format!("discard of {id} did not re-issue it as {new_id:?}")),
+                }
+                self.pending = None;
+                self.open_attempt = None;
+                self.faults_in_a_row = 0;
+                self.discarded += 1;
+            }
+            _ if action.is_maintenance() => {}
+            A::Continue | A::Resume | A::Retry => match (&self.pending, stage) {
+                (Some(Pending::Result(rec)), Stage::Result) if action != A::Retry => {
+                    let objectives = rec.fitness.objectives();
+                    let genotype = rec.genotype.clone();
+                    let outcome = self
+                        .engine
+                        .tell(id, &objectives)
+                        .map_err(|e| e.to_string())?;
+                    self.queue.pop_front();
+                    if matches!(outcome, TellOutcome::GenerationComplete { .. })
+                        != self.queue.is_empty()
+                    {
+                        return Err("the generation did not end with its queue".into());
+                    }
+                    self.kept.push((genotype, objectives));
+                    self.pending = None;
+                    self.faults_in_a_row = 0;
+                }
+                (Some(_), Stage::Result | Stage::Fault) => {
+                    self.pending = None;
+                    if by == Decider::Operator {
+                        self.faults_in_a_row = 0;
+                    }
+                }
+                (None, Stage::Reset | Stage::Prepare | Stage::Paused) => {}
+                _ => return Err(format!("{action:?} at {stage:?} does not fit the state")),
+            },
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn view_front(&self) -> (f64, Vec<SummaryMember>) {
+        let points: Vec<[f64; 2]> = self.kept.iter().map(|(_, o)| *o).collect();
+        let front: Vec<SummaryMember> = self
+            .kept
+            .iter()
+            .filter(|(_, o)| !points.iter().any(|p| dominates(p, o)))
+            .map(|(g, o)| member(g, o))
+            .collect();
+        let hv = hypervolume_2d_max(&points, PAPER_REFERENCE).unwrap_or(0.0);
+        (hv, front)
+    }
+
+    fn summary(&self) -> Summary {
+        let population: Vec<SummaryMember> = self
+            .engine
+            .population()
+            .iter()
+            .map(|p| member(&p.genotype, &p.objectives))
+            .collect();
+        let pareto_front = self
+            .engine
+            .pareto_front()
+            .into_iter()
+            .map(|p| member(&p.genotype, &p.objectives))
+            .collect();
+        let points: Vec<[f64; 2]> = population
+            .iter()
+            .map(|m| [m.speed_m_per_min, m.stability])
+            .collect();
+        Summary {
+            id: self.config.id.clone(),
+            evaluations: self.engine.evaluations(),
+            generations: self.engine.generation(),
+            // Objectives are finite (the engine refuses others), so this cannot fail.
+            hypervolume: hypervolume_2d_max(&points, PAPER_REFERENCE).unwrap_or(0.0),
+            reference: PAPER_REFERENCE,
+            pareto_front,
+            population,
+            attempts: self.attempts,
+            discarded: self.discarded,
+            faults: self.faults,
+        }
+    }
+}
+
+fn dominates(a: &[f64; 2], b: &[f64; 2]) -> bool {
+    a[0] >= b[0] && a[1] >= b[1] && (a[0] > b[0] || a[1] > b[1])
+}
+
+fn member(genotype: &[f64], objectives: &[f64]) -> SummaryMember {
+    SummaryMember {
+        genotype: genotype.to_vec(),
+        speed_m_per_min: objectives.first().copied().unwrap_or(0.0),
+        stability: objectives.get(1).copied().unwrap_or(0.0),
+    }
+}
+
+/// The order a generation is evaluated in. Without morphology: as bred. With morphology: by
+/// total leg extension (femur + tibia mm; ties by femur, then id), ascending in even generations
+/// and descending in odd ones, as the original did — the slow linear actuators then move little
+/// between consecutive individuals, and the last of one generation is near the first of the next.
+pub fn evaluation_order(candidates: &[Candidate], generation: u64, morphology: bool) -> Vec<u64> {
+    let mut keyed: Vec<(f64, f64, u64)> = candidates
+        .iter()
+        .map(|c| {
+            let total = leg_extension_mm(&c.genotype, morphology).unwrap_or(0.0);
+            let femur = if morphology {
+                c.genotype
+                    .get(c.genotype.len().wrapping_sub(2))
+                    .copied()
+                    .unwrap_or(0.0)
+            } else {
+                0.0
+            };
+            (total, femur, c.id)
+        })
+        .collect();
+    if morphology {
+        keyed.sort_by(|a, b| {
+            a.0.total_cmp(&b.0)
+                .then(a.1.total_cmp(&b.1))
+                .then(a.2.cmp(&b.2))
+        });
+        if generation % 2 == 1 {
+            keyed.reverse();
+        }
+    }
+    keyed.into_iter().map(|k| k.2).collect()
+}
+
+/// Progress of an experiment, for listings and `show`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExperimentView {
+    /// The id.
+    pub id: String,
+    /// Its directory.
+    pub dir: PathBuf,
+    /// Where it stands.
+    pub status: Status,
+    /// Kept evaluations.
+    pub evaluations: u64,
+    /// The budget.
+    pub budget: u64,
+    /// The generation being evaluated (or, when finished, the number completed).
+    pub generation: u64,
+    /// Evaluation attempts.
+    pub attempts: u64,
+    /// Discards.
+    pub discarded: u64,
+    /// Faults.
+    pub faults: u64,
+    /// Hypervolume of every kept evaluation so far (reference: the paper's).
+    pub hypervolume: f64,
+    /// The non-dominated kept evaluations so far.
+    pub pareto_front: Vec<SummaryMember>,
+    /// A torn last journal line found (and not yet cut off), in bytes.
+    pub torn_bytes: u64,
+    /// The configuration.
+    pub config: ExperimentConfig,
+}
+
+/// Runs one experiment. See the module documentation and `docs/journal.md`.
+#[derive(Debug)]
+pub struct Supervisor {
+    dir: ExperimentDir,
+    journal: JournalWriter,
+    state: RunState,
+    /// Set when a run must first journal that it resumes (after `resume` or an abort).
+    resumed: Option<u64>,
+}
+
+/// Reads and replays an experiment directory without writing anything.
+fn replay(dir: &ExperimentDir) -> Result<(RunState, u64, u64, u64), SupervisorError> {
+    let config_path = dir.config();
+    if !config_path.exists() {
+        return Err(SupervisorError::NotAnExperiment(dir.path().to_path_buf()));
+    }
+    let config: ExperimentConfig = read_json(&config_path)?;
+    let mut state = RunState::new(config)?;
+    let contents = read_journal(&dir.journal())?;
+    for line in &contents.lines {
+        state
+            .apply(&line.entry)
+            .map_err(|reason| SupervisorError::Replay {
+                path: dir.journal(),
+                line: line.seq + 1,
+                reason,
+            })?;
+    }
+    Ok((
+        state,
+        contents.lines.len() as u64,
+        contents.valid_len,
+        contents.torn_bytes,
+    ))
+}
+
+impl Supervisor {
+    /// Starts a new experiment in `state_dir/<config.id>`: creates the directory, writes
+    /// `config.json` and the first journal line.
+    pub fn create(state_dir: &Path, config: ExperimentConfig) -> Result<Self, SupervisorError> {
+        let dir = ExperimentDir::new(state_dir.join(&config.id));
+        if dir.config().exists() {
+            return Err(SupervisorError::AlreadyExists(dir.path().to_path_buf()));
+        }
+        Self::init(dir, config)
+    }
+
+    fn init(dir: ExperimentDir, config: ExperimentConfig) -> Result<Self, SupervisorError> {
+        let mut state = RunState::new(config.clone())?;
+        dir.create_dirs()?;
+        // A journal left by a crash before config.json was written belongs to nothing.
+        if dir.journal().exists() {
+            truncate_torn(&dir.journal(), 0)?;
+        }
+        let json = serde_json::to_vec_pretty(&config).map_err(|e| JournalError::Json {
+            path: dir.config(),
+            source: e,
+        })?;
+        write_atomic(&dir.config(), &json)?;
+        let mut journal = JournalWriter::open(&dir.journal(), 0)?;
+        let entry = started_entry(&state);
+        journal.append(&entry)?;
+        apply_or_bug(&mut state, &entry, &dir, 0)?;
+        Ok(Self {
+            dir,
+            journal,
+            state,
+            resumed: None,
+        })
+    }
+
+    /// Reopens the experiment in `dir`: replays its journal (cutting off a torn last line) so
+    /// that [`Supervisor::run`] continues without losing or repeating a finished evaluation.
+    pub fn resume(dir: &Path) -> Result<Self, SupervisorError> {
+        let dir = ExperimentDir::new(dir);
+        let (mut state, lines, valid_len, torn) = replay(&dir)?;
+        if torn > 0 {
+            truncate_torn(&dir.journal(), valid_len)?;
+        }
+        let mut journal = JournalWriter::open(&dir.journal(), lines)?;
+        if !state.started {
+            // Killed between config.json and the first line.
+            let entry = started_entry(&state);
+            journal.append(&entry)?;
+            apply_or_bug(&mut state, &entry, &dir, lines)?;
+        }
+        Ok(Self {
+            dir,
+            journal,
+            state,
+            resumed: Some(torn),
+        })
+    }
+
+    /// Resumes the experiment `state_dir/<config.id>` if there is one (its configuration must
+    /// equal `config`), else creates it. What a restarted daemon or `dyret evolve` does.
+    pub fn open_or_create(
+        state_dir: &Path,
+        config: ExperimentConfig,
+    ) -> Result<Self, SupervisorError> {
+        let dir = ExperimentDir::new(state_dir.join(&config.id));
+        if !dir.config().exists() {
+            return Self::init(dir, config);
+        }
+        let existing: ExperimentConfig = read_json(&dir.config())?;
+        if existing != config {
+            return Err(SupervisorError::ConfigMismatch(dir.path().to_path_buf()));
+        }
+        Self::resume(dir.path())
+    }
+
+    /// The experiment directory.
+    pub fn dir(&self) -> &Path {
+        self.dir.path()
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ExperimentConfig {
+        &self.state.config
+    }
+
+    /// The engine (read only).
+    pub fn engine(&self) -> &Nsga2 {
+        &self.state.engine
+    }
+
+    /// Where the experiment stands.
+    pub fn status(&self) -> Status {
+        self.state.status
+    }
+
+    /// The journal writer, to inject a crash in tests.
+    #[doc(hidden)]
+    pub fn journal_mut(&mut self) -> &mut JournalWriter {
+        &mut self.journal
+    }
+
+    /// The progress so far.
+    pub fn view(&self) -> ExperimentView {
+        view_of(&self.state, self.dir.path(), 0)
+    }
+
+    /// The summary of the current population (final once the experiment has finished).
+    pub fn summary(&self) -> Summary {
+        self.state.summary()
+    }
+
+    fn log(&mut self, entry: Entry) -> Result<(), SupervisorError> {
+        let seq = self.journal.append(&entry)?;
+        apply_or_bug(&mut self.state, &entry, &self.dir, seq)
+    }
+
+    fn context(&self) -> Context {
+        let (id, genotype) = self
+            .state
+            .queue
+            .front()
+            .map(|c| (c.id, c.genotype.clone()))
+            .unwrap_or_default();
+        Context {
+            experiment: self.state.config.id.clone(),
+            generation: self.state.generation,
+            id,
+            leg_extension_mm: leg_extension_mm(&genotype, self.state.config.morphology),
+            genotype,
+            evaluations: self.state.engine.evaluations(),
+            budget: self.state.config.evaluations,
+            faults_in_a_row: self.state.faults_in_a_row,
+        }
+    }
+
+    /// Runs the experiment until it finishes or the operator aborts. Journal or file errors
+    /// stop it with an error; the experiment then resumes from its journal.
+    pub fn run(
+        &mut self,
+        evaluator: &mut dyn Evaluator,
+        operator: &mut dyn Operator,
+    ) -> Result<RunEnd, SupervisorError> {
+        self.run_with(evaluator, operator, None)
+    }
+
+    /// [`Supervisor::run`] with a motion capture system (for [`PositionSource::MotionCapture`]).
+    pub fn run_with<'m>(
+        &mut self,
+        evaluator: &mut dyn Evaluator,
+        operator: &mut dyn Operator,
+        mut motion_capture: Option<&mut (dyn MotionCapture + 'm)>,
+    ) -> Result<RunEnd, SupervisorError> {
+        if self.state.status == Status::Finished {
+            let summary = self.state.summary();
+            if !self.dir.summary().exists() {
+                self.write_summary(&summary)?;
+            }
+            return Ok(RunEnd::Finished(summary));
+        }
+        if let Some(torn) = self.resumed.take() {
+            self.log(Entry::ExperimentResumed {
+                dyret_version: env!("CARGO_PKG_VERSION").to_string(),
+                torn_bytes_dropped: torn,
+            })?;
+        }
+        if let Some((attempt, id)) = self.state.open_attempt {
+            // The process stopped while the robot walked: that attempt has no result.
+            self.log(Entry::Fault {
+                id,
+                attempt: Some(attempt),
+                stage: Stage::Evaluate,
+                fault: EvalFault::Interrupted,
+                samples_file: None,
+            })?;
+        }
+        let mut prepared = false;
+        let mut timings = Timings::default();
+        loop {
+            if self.state.status == Status::Paused {
+                let action = operator.paused(&self.context());
+                match action {
+                    OperatorAction::Resume | OperatorAction::Continue => {
+                        self.log(self.action(Stage::Paused, OperatorAction::Resume))?;
+                    }
+                    OperatorAction::Abort => return self.abort(Stage::Paused),
+                    a if a.is_maintenance() => {
+                        self.maintenance(evaluator, Stage::Paused, a, Decider::Operator)?;
+                        prepared = false;
+                    }
+                    _ => {} // Nothing else means anything while paused; ask again.
+                }
+                continue;
+            }
+            if let Some(pending) = self.state.pending.clone() {
+                if let Some(end) = self.decide(evaluator, operator, pending, &mut prepared)? {
+                    return Ok(end);
+                }
+                continue;
+            }
+            let Some(candidate) = self.state.queue.front().cloned() else {
+                if self.state.engine.evaluations() >= self.state.config.evaluations {
+                    return self.finish();
+                }
+                self.ask_generation()?;
+                continue;
+            };
+            let spec = self.state.config.evaluation;
+            if !prepared {
+                let t = Instant::now();
+                match evaluator.prepare(&candidate.genotype, &spec) {
+                    Ok(()) => prepared = true,
+                    Err(fault) => {
+                        self.log(Entry::Fault {
+                            id: candidate.id,
+                            attempt: None,
+                            stage: Stage::Prepare,
+                            fault,
+                            samples_file: None,
+                        })?;
+                        continue;
+                    }
+                }
+                timings.prepare_s = t.elapsed().as_secs_f64();
+            }
+            let t = Instant::now();
+            let action = operator.await_reset(&self.context());
+            timings.reset_wait_s = t.elapsed().as_secs_f64();
+            match action {
+                OperatorAction::Continue | OperatorAction::Resume => {}
+                OperatorAction::Abort => return self.abort(Stage::Reset),
+                OperatorAction::Discard => {
+                    self.discard(Stage::Reset, Decider::Operator)?;
+                    prepared = false;
+                    continue;
+                }
+                OperatorAction::Retry => {
+                    self.log(self.action(Stage::Reset, OperatorAction::Retry))?;
+                    prepared = false;
+                    continue;
+                }
+                OperatorAction::Pause => {
+                    self.log(self.action(Stage::Reset, OperatorAction::Pause))?;
+                    continue;
+                }
+                a => {
+                    self.maintenance(evaluator, Stage::Reset, a, Decider::Operator)?;
+                    prepared = false;
+                    continue;
+                }
+            }
+            let attempt = self.state.next_attempt;
+            self.log(Entry::EvaluationStarted {
+                attempt,
+                id: candidate.id,
+            })?;
+            prepared = false;
+            let t = Instant::now();
+            let mut outcome = match self.state.config.position_source {
+                PositionSource::MotionCapture => match motion_capture.as_deref_mut() {
+                    Some(m) => m.start(),
+                    None => Err(EvalFault::PositionUnavailable {
+                        reason: "no motion capture system attached".into(),
+                    }),
+                },
+                _ => Ok(()),
+            }
+            .and_then(|()| evaluator.evaluate(&candidate.genotype, &spec));
+            timings.evaluate_s = t.elapsed().as_secs_f64();
+            if outcome == Err(EvalFault::Fell) && self.state.config.retry.fall == FallPolicy::Score
+            {
+                outcome = Ok(EvaluationOutcome {
+                    samples: Vec::new(),
+                    fell: true,
+                    phenotype: serde_json::Value::Null,
+                });
+            }
+            let entry = match outcome {
+                Err(fault) => Entry::Fault {
+                    id: candidate.id,
+                    attempt: Some(attempt),
+                    stage: Stage::Evaluate,
+                    fault,
+                    samples_file: None,
+                },
+                Ok(out) => self.score(
+                    attempt,
+                    &candidate,
+                    out,
+                    timings,
+                    operator,
+                    motion_capture.as_deref_mut(),
+                )?,
+            };
+            self.log(entry)?;
+        }
+    }
+
+    fn action(&self, stage: Stage, action: OperatorAction) -> Entry {
+        self.policy_or_operator(stage, action, Decider::Operator)
+    }
+
+    fn policy_or_operator(&self, stage: Stage, action: OperatorAction, by: Decider) -> Entry {
+        Entry::Action {
+            id: self.state.queue.front().map(|c| c.id).unwrap_or_default(),
+            stage,
+            action,
+            by,
+            new_id: None,
+        }
+    }
+
+    fn abort(&mut self, stage: Stage) -> Result<RunEnd, SupervisorError> {
+        self.log(self.action(stage, OperatorAction::Abort))?;
+        self.resumed = Some(0);
+        Ok(RunEnd::Aborted)
+    }
+
+    fn discard(&mut self, stage: Stage, by: Decider) -> Result<(), SupervisorError> {
+        let id = self.state.queue.front().map(|c| c.id).unwrap_or_default();
+        // The id the engine will re-issue the genotype under, found on a copy.
+        let mut probe = self.state.engine.clone();
+        let new_id = probe
+            .discard(id)
+            .ok()
+            .and_then(|()| probe.ask().first().map(|c| c.id));
+        self.log(Entry::Action {
+            id,
+            stage,
+            action: OperatorAction::Discard,
+            by,
+            new_id,
+        })
+    }
+
+    fn maintenance(
+        &mut self,
+        evaluator: &mut dyn Evaluator,
+        stage: Stage,
+        action: OperatorAction,
+        by: Decider,
+    ) -> Result<(), SupervisorError> {
+        self.log(self.policy_or_operator(stage, action, by))?;
+        let result = match action {
+            OperatorAction::CoolDown => evaluator.cool_down(),
+            OperatorAction::RestartServos => evaluator.restart_servos(),
+            _ => evaluator.rehome_actuators(),
+        };
+        let id = self.state.queue.front().map(|c| c.id).unwrap_or_default();
+        self.log(Entry::Maintenance {
+            id,
+            action,
+            error: result.err(),
+        })
+    }
+
+    /// Settles a pending result or fault. `Some` ends the run.
+    fn decide(
+        &mut self,
+        evaluator: &mut dyn Evaluator,
+        operator: &mut dyn Operator,
+        pending: Pending,
+        prepared: &mut bool,
+    ) -> Result<Option<RunEnd>, SupervisorError> {
+        let stage = match &pending {
+            Pending::Result(_) => Stage::Result,
+            Pending::Fault(_) => Stage::Fault,
+        };
+        if let Pending::Fault(fault) = &pending {
+            // An e-stop is a person's decision: always ask.
+            let policy_may_retry = self.state.faults_in_a_row
+                <= self.state.config.retry.max_retries
+                && *fault != EvalFault::EStop;
+            if policy_may_retry {
+                if matches!(fault, EvalFault::Overheated { .. }) {
+                    self.maintenance(evaluator, stage, OperatorAction::CoolDown, Decider::Policy)?;
+                }
+                self.log(self.policy_or_operator(stage, OperatorAction::Retry, Decider::Policy))?;
+                *prepared = false;
+                return Ok(None);
+            }
+        }
+        let ctx = self.context();
+        let action = match &pending {
+            Pending::Result(rec) => operator.after_evaluation(&ctx, Verdict::Evaluated(rec)),
+            Pending::Fault(f) => operator.after_evaluation(&ctx, Verdict::Fault(f)),
+        };
+        match action {
+            OperatorAction::Continue | OperatorAction::Resume | OperatorAction::Retry => {
+                let action = if action == OperatorAction::Retry {
+                    OperatorAction::Retry
+                } else {
+                    OperatorAction::Continue
+                };
+                self.log(self.action(stage, action))?;
+            }
+            OperatorAction::Discard => self.discard(stage, Decider::Operator)?,
+            OperatorAction::Abort => return self.abort(stage).map(Some),
+            OperatorAction::Pause => self.log(self.action(stage, OperatorAction::Pause))?,
+            a => self.maintenance(evaluator, stage, a, Decider::Operator)?,
+        }
+        *prepared = false;
+        Ok(None)
+    }
+
+    fn ask_generation(&mut self) -> Result<(), SupervisorError> {
+        let engine = serde_json::to_value(&self.state.engine).map_err(|e| JournalError::Json {
+            path: self.dir.journal(),
+            source: e,
+        })?;
+        let mut probe = self.state.engine.clone();
+        let generation = probe.generation();
+        let order = evaluation_order(&probe.ask(), generation, self.state.config.morphology);
+        self.log(Entry::GenerationAsked {
+            generation,
+            order,
+            engine,
+        })
+    }
+
+    /// Scores a completed evaluation into a result entry or a fault entry.
+    fn score<'m>(
+        &mut self,
+        attempt: u64,
+        candidate: &Candidate,
+        out: EvaluationOutcome,
+        timings: Timings,
+        operator: &mut dyn Operator,
+        motion_capture: Option<&mut (dyn MotionCapture + 'm)>,
+    ) -> Result<Entry, SupervisorError> {
+        let samples_file = ExperimentDir::samples_name(attempt);
+        write_samples(&self.dir.path().join(&samples_file), &out.samples)?;
+        let fault = |fault| Entry::Fault {
+            id: candidate.id,
+            attempt: Some(attempt),
+            stage: Stage::Evaluate,
+            fault,
+            samples_file: Some(samples_file.clone()),
+        };
+        if out.fell && self.state.config.retry.fall == FallPolicy::Fault {
+            return Ok(fault(EvalFault::Fell));
+        }
+        let (t0, t1) = match (out.samples.first(), out.samples.last()) {
+            (Some(a), Some(b)) => (a.time_s, b.time_s),
+            _ => (0.0, 0.0),
+        };
+        let distance_m = if out.fell {
+            0.0
+        } else {
+            let measured = match self.state.config.position_source {
+                PositionSource::SimGroundTruth => {
+                    match (out.samples.first(), out.samples.last()) {
+                        (Some(a), Some(b)) => match (a.forward_m, b.forward_m) {
+                            (Some(a), Some(b)) => Ok(b - a),
+                            _ => Err("samples carry no ground-truth position".to_string()),
+                        },
+                        _ => Ok(0.0), // too few samples: the fitness reports it
+                    }
+                }
+                PositionSource::Operator => operator
+                    .distance_walked_m(&self.context())
+                    .ok_or_else(|| "the operator entered no distance".to_string()),
+                PositionSource::MotionCapture => match motion_capture {
+                    Some(m) => m.forward_displacement_m().map_err(|e| e.to_string()),
+                    None => Err("no motion capture system attached".to_string()),
+                },
+            };
+            match measured {
+                Ok(d) if d.is_finite() => d,
+                Ok(d) => {
+                    return Ok(fault(EvalFault::PositionUnavailable {
+                        reason: format!("distance {d} is not finite"),
+                    }))
+                }
+                Err(reason) => return Ok(fault(EvalFault::PositionUnavailable { reason })),
+            }
+        };
+        let per_sample = self.state.config.position_source == PositionSource::SimGroundTruth;
+        let duration = t1 - t0;
+        let samples: Vec<Sample> = out
+            .samples
+            .iter()
+            .map(|s| Sample {
+                time_s: s.time_s,
+                forward_m: match s.forward_m {
+                    Some(f) if per_sample => f,
+                    // Only the end points matter to the speed: spread the measured distance
+                    // over the evaluation in proportion to time.
+                    _ if duration > 0.0 => distance_m * (s.time_s - t0) / duration,
+                    _ => 0.0,
+                },
+                lateral_m: s.lateral_m.unwrap_or(0.0),
+                accel_mps2: s.accel_mps2,
+                orientation_rad: s.orientation_rad,
+            })
+            .collect();
+        let evaluation = Evaluation {
+            samples,
+            fell: out.fell,
+        };
+        let fitness: GaitFitness = match score(&evaluation, &self.state.config.fitness) {
+            Ok(f) => f,
+            Err(e) => {
+                return Ok(fault(EvalFault::InvalidFitness {
+                    reason: e.to_string(),
+                }))
+            }
+        };
+        let max_of =
+            |f: &dyn Fn(&SampleRecord) -> f64| out.samples.iter().map(f).fold(0.0f64, f64::max);
+        let raw = RawSummary {
+            samples_file: samples_file.clone(),
+            samples: out.samples.len(),
+            duration_s: duration,
+            distance_m,
+            fell: out.fell,
+            max_temperature_c: max_of(&|s| {
+                s.joint_temperature_c.iter().copied().fold(0.0, f64::max)
+            }),
+            max_current_a: max_of(&|s| {
+                s.joint_current_a
+                    .iter()
+                    .map(|c| c.abs())
+                    .fold(0.0, f64::max)
+            }),
+        };
+        Ok(Entry::EvaluationResult(EvaluationRecord {
+            attempt,
+            id: candidate.id,
+            generation: self.state.generation,
+            genotype: candidate.genotype.clone(),
+            phenotype: out.phenotype,
+            fitness,
+            raw,
+            timings,
+        }))
+    }
+
+    fn write_summary(&self, summary: &Summary) -> Result<(), SupervisorError> {
+        let json = serde_json::to_vec_pretty(summary).map_err(|e| JournalError::Json {
+            path: self.dir.summary(),
+            source: e,
+        })?;
+        write_atomic(&self.dir.summary(), &json)?;
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<RunEnd, SupervisorError> {
+        let summary = self.state.summary();
+        // Summary first: a crash before the journal line only means writing it again.
+        self.write_summary(&summary)?;
+        self.log(Entry::ExperimentFinished {
+            evaluations: summary.evaluations,
+            hypervolume: summary.hypervolume,
+        })?;
+        Ok(RunEnd::Finished(summary))
+    }
+}
+
+fn started_entry(state: &RunState) -> Entry {
+    let cfg = state.engine.config();
+    Entry::ExperimentStarted {
+        dyret_version: env!("CARGO_PKG_VERSION").to_string(),
+        population: cfg.population_size,
+        genotype_len: cfg.genotype_len,
+    }
+}
+
+fn apply_or_bug(
+    state: &mut RunState,
+    entry: &Entry,
+    dir: &ExperimentDir,
+    seq: u64,
+) -> Result<(), SupervisorError> {
+    state
+        .apply(entry)
+        .map_err(|reason| SupervisorError::Replay {
+            path: dir.journal(),
+            line: seq + 1,
+            reason,
+        })
+}
+
+fn view_of(state: &RunState, dir: &Path, torn_bytes: u64) -> ExperimentView {
+    let (hypervolume, pareto_front) = state.view_front();
+    ExperimentView {
+        id: state.config.id.clone(),
+        dir: dir.to_path_buf(),
+        status: state.status,
+        evaluations: state.engine.evaluations(),
+        budget: state.config.evaluations,
+        generation: state.engine.generation(),
+        attempts: state.attempts,
+        discarded: state.discarded,
+        faults: state.faults,
+        hypervolume,
+        pareto_front,
+        torn_bytes,
+        config: state.config.clone(),
+    }
+}
+
+/// The progress of the experiment in `dir`, read without changing anything (a torn last line is
+/// reported, not cut off).
+pub fn show_experiment(dir: &Path) -> Result<ExperimentView, SupervisorError> {
+    let (state, _, _, torn) = replay(&ExperimentDir::new(dir))?;
+    Ok(view_of(&state, dir, torn))
+}
+
+/// One directory of a listing.
+#[derive(Debug)]
+pub struct ExperimentListing {
+    /// The directory.
+    pub dir: PathBuf,
+    /// Its progress, or why it cannot be read (one bad experiment does not hide the others).
+    pub view: Result<ExperimentView, SupervisorError>,
+}
+
+/// Every experiment under `state_dir` (subdirectories holding a `config.json`), sorted by
+/// directory name. A missing state directory lists nothing.
+pub fn list_experiments(state_dir: &Path) -> Result<Vec<ExperimentListing>, SupervisorError> {
+    let entries = match std::fs::read_dir(state_dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(source) => {
+            return Err(JournalError::Io {
+                path: state_dir.to_path_buf(),
+                source,
+            }
+            .into())
+        }
+    };
+    let mut dirs: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join(super::journal::CONFIG_FILE).is_file())
+        .collect();
+    dirs.sort();
+    Ok(dirs
+        .into_iter()
+        .map(|dir| ExperimentListing {
+            view: show_experiment(&dir),
+            dir,
+        })
+        .collect())
+}
