@@ -18,6 +18,9 @@ enum Command {
     /// Decode captured bus bytes (hex or raw, on stdin) into JSON lines: one per packet, one per
     /// dropped span.
     Decode(cli::decode::DecodeArgs),
+    /// Run or resume an experiment on a deterministic fake robot (for the kill -9 test).
+    #[command(name = "__fake-experiment", hide = true)]
+    FakeExperiment(cli::fake_experiment::FakeExperimentArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -28,5 +31,6 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Command::Decode(args) => cli::decode::run(&args),
+        Command::FakeExperiment(args) => cli::fake_experiment::run(&args),
     }
 }

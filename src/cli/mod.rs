@@ -1,3 +1,4 @@
 //! One module per `dyret` subcommand: argument structs (clap) and the glue that runs them.
 
 pub mod decode;
+pub mod fake_experiment;
