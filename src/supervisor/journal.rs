@@ -181,6 +181,9 @@ pub struct SampleRecord {
     pub gyro_radps: [f64; 3],
     /// Orientation roll, pitch, yaw in radians.
     pub orientation_rad: [f64; 3],
+    /// Linear actuator extensions in mm (femur and tibia per leg: FL, FR, BR, BL), if read.
+    #[serde(default)]
+    pub actuator_mm: Option<[f64; 8]>,
     /// Forward position from the start, in metres, where the position source provides it per
     /// sample (simulator ground truth, motion capture); `None` otherwise.
     #[serde(default)]
@@ -201,6 +204,7 @@ impl SampleRecord {
             accel_mps2: [0.0; 3],
             gyro_radps: [0.0; 3],
             orientation_rad: [0.0; 3],
+            actuator_mm: None,
             forward_m: None,
             lateral_m: None,
         }
