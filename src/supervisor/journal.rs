@@ -211,8 +211,27 @@ impl SampleRecord {
     }
 }
 
-/// Writes an attempt's samples (one JSON line each) and fsyncs the file and its directory.
-pub fn write_samples(path: &Path, samples: &[SampleRecord]) -> Result<(), JournalError> {
+/// How hard the journal and the sample files insist on reaching the disk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Durability {
+    /// fsync every line and sample file: survives power loss (the default; the robot).
+    #[default]
+    PowerLoss,
+    /// No fsync of lines and sample files: survives the process being killed (the kernel's page
+    /// cache outlives it) but a power loss may lose the tail of the journal — which resumes
+    /// cleanly all the same, from an earlier point. For long simulated runs, where an fsync per
+    /// line costs far more than the evaluation.
+    ProcessCrash,
+}
+
+/// Writes an attempt's samples (one JSON line each) and, for [`Durability::PowerLoss`], fsyncs
+/// the file and its directory.
+pub fn write_samples(
+    path: &Path,
+    samples: &[SampleRecord],
+    durability: Durability,
+) -> Result<(), JournalError> {
     let file = File::create(path).map_err(io_err(path))?;
     let mut w = BufWriter::new(file);
     for s in samples {
@@ -226,9 +245,11 @@ pub fn write_samples(path: &Path, samples: &[SampleRecord]) -> Result<(), Journa
         path: path.to_path_buf(),
         source: e.into_error(),
     })?;
-    file.sync_data().map_err(io_err(path))?;
-    if let Some(dir) = path.parent() {
-        sync_dir(dir)?;
+    if durability == Durability::PowerLoss {
+        file.sync_data().map_err(io_err(path))?;
+        if let Some(dir) = path.parent() {
+            sync_dir(dir)?;
+        }
     }
     Ok(())
 }
@@ -501,6 +522,7 @@ pub struct JournalWriter {
     next_seq: u64,
     writes: u64,
     crash: Option<(u64, usize)>,
+    durability: Durability,
 }
 
 impl JournalWriter {
@@ -524,7 +546,18 @@ impl JournalWriter {
             next_seq,
             writes: 0,
             crash: None,
+            durability: Durability::PowerLoss,
         })
+    }
+
+    /// Sets whether each line is fsynced (default: [`Durability::PowerLoss`], yes).
+    pub fn set_durability(&mut self, durability: Durability) {
+        self.durability = durability;
+    }
+
+    /// The durability in effect.
+    pub fn durability(&self) -> Durability {
+        self.durability
     }
 
     /// Makes the write after `after_writes` more successful ones fail as a crash would: only
@@ -560,7 +593,9 @@ impl JournalWriter {
             }
         }
         self.file.write_all(&buf).map_err(io_err(&self.path))?;
-        self.file.sync_data().map_err(io_err(&self.path))?;
+        if self.durability == Durability::PowerLoss {
+            self.file.sync_data().map_err(io_err(&self.path))?;
+        }
         self.writes += 1;
         self.next_seq += 1;
         Ok(line.seq)
@@ -724,7 +759,12 @@ mod tests {
         let mut s = SampleRecord::zeroed(0.5);
         s.joint_temperature_c[3] = 41.5;
         s.forward_m = Some(0.25);
-        write_samples(&p, &[SampleRecord::zeroed(0.0), s.clone()]).unwrap();
+        write_samples(
+            &p,
+            &[SampleRecord::zeroed(0.0), s.clone()],
+            Durability::PowerLoss,
+        )
+        .unwrap();
         assert_eq!(
             read_samples(&p).unwrap(),
             vec![SampleRecord::zeroed(0.0), s]

@@ -21,7 +21,7 @@ pub mod run;
 
 pub use config::{EvalSpec, ExperimentConfig, FallPolicy, PositionSource, RetryPolicy};
 pub use fault::EvalFault;
-pub use journal::{Entry, EvaluationRecord, SampleRecord, Summary, SummaryMember};
+pub use journal::{Durability, Entry, EvaluationRecord, SampleRecord, Summary, SummaryMember};
 pub use run::{
     evaluation_order, list_experiments, show_experiment, AutomaticOperator, Context,
     EvaluationOutcome, Evaluator, ExperimentListing, ExperimentView, MotionCapture, Operator,

@@ -17,9 +17,9 @@ use super::config::{
 };
 use super::fault::EvalFault;
 use super::journal::{
-    read_journal, read_json, truncate_torn, write_atomic, write_samples, Decider, Entry,
-    EvaluationRecord, ExperimentDir, JournalError, JournalWriter, RawSummary, SampleRecord, Stage,
-    Summary, SummaryMember, Timings,
+    read_journal, read_json, truncate_torn, write_atomic, write_samples, Decider, Durability,
+    Entry, EvaluationRecord, ExperimentDir, JournalError, JournalWriter, RawSummary, SampleRecord,
+    Stage, Summary, SummaryMember, Timings,
 };
 use crate::evolution::{
     evaluate as score, hypervolume_2d_max, Candidate, Evaluation, GaitFitness, Nsga2, Sample,
@@ -733,6 +733,12 @@ impl Supervisor {
         self.state.status
     }
 
+    /// Sets how hard the journal insists on reaching the disk (default: fsync every line). Not
+    /// part of the configuration: it never changes the result.
+    pub fn set_durability(&mut self, durability: Durability) {
+        self.journal.set_durability(durability);
+    }
+
     /// The journal writer, to inject a crash in tests.
     #[doc(hidden)]
     pub fn journal_mut(&mut self) -> &mut JournalWriter {
@@ -1068,7 +1074,11 @@ impl Supervisor {
         motion_capture: Option<&mut (dyn MotionCapture + 'm)>,
     ) -> Result<Entry, SupervisorError> {
         let samples_file = ExperimentDir::samples_name(attempt);
-        write_samples(&self.dir.path().join(&samples_file), &out.samples)?;
+        write_samples(
+            &self.dir.path().join(&samples_file),
+            &out.samples,
+            self.journal.durability(),
+        )?;
         let fault = |fault| Entry::Fault {
             id: candidate.id,
             attempt: Some(attempt),

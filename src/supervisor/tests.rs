@@ -233,6 +233,44 @@ fn killed_at_random_points_and_resumed_ends_bit_for_bit_as_uninterrupted() {
     assert!(resumed >= 20, "{resumed}");
 }
 
+/// A crash at every single journal write of a 16-evaluation run (two generations), each
+/// leaving a different torn prefix, resumes to the uninterrupted result.
+#[test]
+fn a_crash_at_every_journal_write_resumes_to_the_same_result() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = config("every", 16, 11);
+    let (reference_summary, reference_engine) = reference(&tmp.path().join("ref"), &cfg);
+    let writes = entries(&tmp.path().join("ref").join("every")).len() as u64 - 1;
+    assert!(writes > 50, "{writes}");
+    for k in 0..writes {
+        let root = tmp.path().join(format!("crash-{k}"));
+        let mut sup = Supervisor::create(&root, cfg.clone()).unwrap();
+        sup.set_durability(Durability::ProcessCrash);
+        sup.journal_mut().inject_crash(k, (k as usize * 37) % 300);
+        let err = sup
+            .run(&mut ZdtEvaluator::default(), &mut auto())
+            .unwrap_err();
+        assert!(matches!(
+            err,
+            SupervisorError::Journal(JournalError::InjectedCrash(_))
+        ));
+        drop(sup);
+        let mut sup = Supervisor::resume(&root.join("every")).unwrap();
+        sup.set_durability(Durability::ProcessCrash);
+        let RunEnd::Finished(s) = sup.run(&mut ZdtEvaluator::default(), &mut auto()).unwrap()
+        else {
+            panic!("crash at write {k}: did not finish")
+        };
+        assert_eq!(bits(&s), bits(&reference_summary), "crash at write {k}");
+        assert_eq!(
+            sup.engine().to_json().unwrap(),
+            reference_engine,
+            "crash at write {k}"
+        );
+        fs::remove_dir_all(&root).unwrap();
+    }
+}
+
 /// Answers prompts from scripts; afterwards `Continue` (and `Retry` for faults).
 #[derive(Default)]
 struct Scripted {
@@ -363,6 +401,92 @@ fn operator_flow_continue_retry_discard_pause_cool_down_abort_then_resume() {
     // result is the uninterrupted run's.
     assert_eq!(summary.population, reference_summary.population);
     assert_eq!(summary.hypervolume, reference_summary.hypervolume);
+}
+
+/// An operator choosing at random among all actions.
+struct Chaos(ChaCha8Rng);
+
+impl Chaos {
+    fn pick(&mut self, usual: OperatorAction, others: &[OperatorAction]) -> OperatorAction {
+        if self.0.random_bool(0.6) {
+            usual
+        } else {
+            others[self.0.random_range(0..others.len())]
+        }
+    }
+}
+
+impl Operator for Chaos {
+    fn await_reset(&mut self, _ctx: &Context) -> OperatorAction {
+        use OperatorAction as A;
+        let all = [
+            A::Retry,
+            A::Discard,
+            A::Pause,
+            A::CoolDown,
+            A::RestartServos,
+            A::RehomeActuators,
+            A::Abort,
+            A::Resume,
+        ];
+        self.pick(A::Continue, &all)
+    }
+    fn after_evaluation(&mut self, _ctx: &Context, verdict: Verdict<'_>) -> OperatorAction {
+        use OperatorAction as A;
+        let all = [A::Retry, A::Discard, A::Pause, A::CoolDown, A::Abort];
+        match verdict {
+            Verdict::Evaluated(_) => self.pick(A::Continue, &all),
+            Verdict::Fault(_) => self.pick(A::Retry, &all),
+        }
+    }
+    fn paused(&mut self, _ctx: &Context) -> OperatorAction {
+        use OperatorAction as A;
+        self.pick(A::Resume, &[A::CoolDown, A::Abort, A::Continue, A::Discard])
+    }
+}
+
+/// Random operator actions, random faults, random crashes and resumes: the result is still the
+/// uninterrupted run's, because it depends only on the configuration, the seed and the fitness.
+#[test]
+fn random_operators_faults_and_crashes_do_not_change_the_result() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = config("chaos", 64, 77);
+    let (reference_summary, _) = reference(&tmp.path().join("ref"), &cfg);
+    let mut rng = ChaCha8Rng::seed_from_u64(1234);
+    let mut sup = Supervisor::create(&tmp.path().join("runs"), cfg).unwrap();
+    let dir = sup.dir().to_path_buf();
+    let (mut crashes, mut aborts) = (0, 0);
+    let summary = loop {
+        sup.set_durability(Durability::ProcessCrash);
+        sup.journal_mut()
+            .inject_crash(rng.random_range(0..60), rng.random_range(0..200));
+        let mut robot = ZdtEvaluator::default();
+        for _ in 0..5 {
+            let call = rng.random_range(0..40);
+            robot.faults.insert(call, EvalFault::ImuStale);
+            robot.short.insert(call + 1);
+        }
+        let mut op = Chaos(ChaCha8Rng::seed_from_u64(rng.random()));
+        match sup.run(&mut robot, &mut op) {
+            Ok(RunEnd::Finished(s)) => break s,
+            Ok(RunEnd::Aborted) => aborts += 1,
+            Err(SupervisorError::Journal(JournalError::InjectedCrash(_))) => crashes += 1,
+            Err(e) => panic!("{e}"),
+        }
+        drop(sup);
+        sup = Supervisor::resume(&dir).unwrap();
+    };
+    eprintln!(
+        "{crashes} crashes, {aborts} aborts, {} discards, {} faults, {} attempts",
+        summary.discarded, summary.faults, summary.attempts
+    );
+    assert!(
+        crashes >= 10 && aborts >= 10,
+        "{crashes} crashes, {aborts} aborts"
+    );
+    assert!(summary.discarded > 0 && summary.faults > 0);
+    assert_eq!(summary.evaluations, 64);
+    assert_eq!(bits(&summary), bits(&reference_summary));
 }
 
 #[test]
