@@ -3,7 +3,7 @@
 
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use dyret::supervisor::fake::ZdtEvaluator;
 use dyret::supervisor::journal::{read_journal, Entry, JOURNAL_FILE, SUMMARY_FILE};
@@ -14,6 +14,10 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 const SEED: u64 = 31;
+
+fn journal_len(path: &Path) -> u64 {
+    std::fs::metadata(path).map(|m| m.len()).unwrap_or(0)
+}
 
 fn child(state_dir: &Path) -> std::process::Child {
     Command::new(env!("CARGO_BIN_EXE_dyret"))
@@ -52,9 +56,21 @@ fn twenty_kill_9s_at_random_moments_end_as_the_uninterrupted_run() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let mut kills = 0;
     let stdout = loop {
+        let journal = state.join("k9").join(JOURNAL_FILE);
+        let before = journal_len(&journal);
         let mut c = child(&state);
         if kills < 20 {
-            std::thread::sleep(Duration::from_millis(rng.random_range(5..150)));
+            // Wait until the child is at work (it journals when it opens the experiment), so
+            // that a slow start on a busy machine cannot make every kill miss; then kill at a
+            // random moment.
+            let started = Instant::now();
+            while journal_len(&journal) <= before
+                && c.try_wait().unwrap().is_none()
+                && started.elapsed() < Duration::from_secs(20)
+            {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            std::thread::sleep(Duration::from_millis(rng.random_range(0..120)));
             if c.try_wait().unwrap().is_none() {
                 c.kill().unwrap(); // SIGKILL
                 c.wait().unwrap();
@@ -98,5 +114,5 @@ fn twenty_kill_9s_at_random_moments_end_as_the_uninterrupted_run() {
         .filter(|l| matches!(l.entry, Entry::Fault { .. }))
         .count();
     eprintln!("{kills} kills, {resumes} resumes, {interrupted} interrupted evaluations");
-    assert!(resumes >= 5, "the kills hardly hit a running experiment");
+    assert!(resumes >= 15, "the kills must hit a running experiment");
 }
