@@ -2,7 +2,7 @@
 //! every step so that a killed run resumes exactly.
 //!
 //! Every decision is journaled *before* it takes effect, and the in-memory state changes only by
-//! [`RunState::apply`] of a journaled entry. Replaying the journal therefore rebuilds the state
+//! `RunState::apply` of a journaled entry. Replaying the journal therefore rebuilds the state
 //! the run had after its last durable line, whatever the moment of the crash.
 
 use std::collections::VecDeque;
