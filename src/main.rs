@@ -18,6 +18,8 @@ enum Command {
     /// Decode captured bus bytes (hex or raw, on stdin) into JSON lines: one per packet, one per
     /// dropped span.
     Decode(cli::decode::DecodeArgs),
+    /// Inspect the gait controller: phenotypes, parameter ranges, side-view drawings.
+    Gait(cli::gait::GaitArgs),
     /// Run or resume an experiment on a deterministic fake robot (for the kill -9 test).
     #[command(name = "__fake-experiment", hide = true)]
     FakeExperiment(cli::fake_experiment::FakeExperimentArgs),
@@ -31,6 +33,7 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Command::Decode(args) => cli::decode::run(&args),
+        Command::Gait(args) => cli::gait::run(args),
         Command::FakeExperiment(args) => cli::fake_experiment::run(&args),
     }
 }

@@ -70,11 +70,18 @@ fn bad_hex_digit_is_a_clear_error() {
 }
 
 #[test]
-fn xbus_is_not_in_this_build() {
-    let (code, _, stderr) = run(&["--protocol", "xbus"], b"FA FF 30 00 D1");
-    assert_ne!(code, 0);
-    assert!(
-        stderr.contains("xbus decoding is not in this build"),
-        "{stderr}"
+fn xbus_reference_vector_b_decodes_from_the_command_line() {
+    let (code, stdout, stderr) = run(
+        &["--protocol", "xbus"],
+        b"FA FF 36 26 10 20 02 46 82 10 60 04 01 C4 FC 3E 20 10 10 3F 71 CE 6C BE A5 6B CF\n\
+          3C 61 3B D8 BD 69 1D 25 E0 20 04 00 40 00 03 12",
     );
+    assert_eq!(code, 0, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(v["message"], "mtdata2");
+    let items = v["items"].as_array().unwrap();
+    assert_eq!(items[0]["item"], "packet_counter");
+    assert_eq!(items[0]["value"], 18050);
+    let q = items[2]["value"].as_array().unwrap();
+    assert!((q[0].as_f64().unwrap() - 0.944556).abs() < 1e-6);
 }

@@ -2,3 +2,4 @@
 
 pub mod decode;
 pub mod fake_experiment;
+pub mod gait;

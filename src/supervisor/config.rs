@@ -8,15 +8,8 @@ use crate::evolution::{
     Nsga2Config,
 };
 
-/// Genes of the gait controller (paper §3.2): 11 spline, wag phase, 2 wag amplitudes, lift
-/// duration, frequency.
-pub const GAIT_GENES: usize = 16;
-/// Extra genes when morphology is evolved: femur and tibia extension, the last two genes.
-pub const MORPHOLOGY_GENES: usize = 2;
-/// Femur extension at gene value 1 (the gene maps linearly from 0 mm).
-pub const FEMUR_MAX_MM: f64 = 50.0;
-/// Tibia extension at gene value 1 (the gene maps linearly from 0 mm).
-pub const TIBIA_MAX_MM: f64 = 95.0;
+use crate::gait::params::MORPHOLOGY_PARAMS;
+pub use crate::gait::params::{GAIT_GENES, MORPHOLOGY_GENES};
 
 /// How long one evaluation runs: until the robot has walked `distance_m` forward or `timeout_s`
 /// has passed, whichever comes first (paper §3.3: 1 m or 10 s).
@@ -272,9 +265,10 @@ pub fn leg_extension_mm(genotype: &[f64], morphology: bool) -> Option<f64> {
     if !morphology || genotype.len() < GAIT_GENES + MORPHOLOGY_GENES {
         return None;
     }
-    let femur = genotype[genotype.len() - 2] * FEMUR_MAX_MM;
-    let tibia = genotype[genotype.len() - 1] * TIBIA_MAX_MM;
-    Some(femur + tibia)
+    // The gait module's mapping of the two genes (full range: lo + g·(hi − lo)).
+    let tail = &genotype[genotype.len() - MORPHOLOGY_GENES..];
+    let mm = |spec: &crate::gait::params::ParamSpec, g: f64| spec.min + g * (spec.max - spec.min);
+    Some(mm(&MORPHOLOGY_PARAMS[0], tail[0]) + mm(&MORPHOLOGY_PARAMS[1], tail[1]))
 }
 
 #[cfg(test)]
