@@ -1,5 +1,7 @@
 //! One module per `dyret` subcommand: argument structs (clap) and the glue that runs them.
 
+pub mod calibrate;
+pub mod config;
 pub mod decode;
 pub mod fake_experiment;
 pub mod gait;
