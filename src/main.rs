@@ -25,6 +25,11 @@ enum Command {
     Calibrate(cli::calibrate::CalibrateArgs),
     /// Inspect the gait controller: phenotypes, parameter ranges, side-view drawings.
     Gait(cli::gait::GaitArgs),
+    /// Find every device on a Dynamixel bus: ID, model, firmware and present state.
+    Scan(cli::scan::ScanArgs),
+    /// Run the simulated robot in real time on pseudo-terminals (`--pty`).
+    #[command(long_about = cli::sim::LONG_ABOUT)]
+    Sim(cli::sim::SimArgs),
     /// Run or resume an experiment on a deterministic fake robot (for the kill -9 test).
     #[command(name = "__fake-experiment", hide = true)]
     FakeExperiment(cli::fake_experiment::FakeExperimentArgs),
@@ -41,6 +46,8 @@ fn main() -> anyhow::Result<()> {
         Command::Config(args) => cli::config::run(&args),
         Command::Calibrate(args) => cli::calibrate::run(&args),
         Command::Gait(args) => cli::gait::run(args),
+        Command::Scan(args) => cli::scan::run(&args),
+        Command::Sim(args) => cli::sim::run(&args),
         Command::FakeExperiment(args) => cli::fake_experiment::run(&args),
     }
 }

@@ -26,7 +26,7 @@ fn child(state_dir: &Path) -> std::process::Child {
             "--seed",
             &SEED.to_string(),
             "--delay-ms",
-            "15",
+            "40",
             "--state-dir",
         ])
         .arg(state_dir)
@@ -70,7 +70,8 @@ fn twenty_kill_9s_at_random_moments_end_as_the_uninterrupted_run() {
             {
                 std::thread::sleep(Duration::from_millis(1));
             }
-            std::thread::sleep(Duration::from_millis(rng.random_range(0..120)));
+            // At most 100 ms of work per child: 20 children cannot finish the 64 × 40 ms.
+            std::thread::sleep(Duration::from_millis(rng.random_range(0..100)));
             if c.try_wait().unwrap().is_none() {
                 c.kill().unwrap(); // SIGKILL
                 c.wait().unwrap();

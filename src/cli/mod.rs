@@ -5,3 +5,5 @@ pub mod config;
 pub mod decode;
 pub mod fake_experiment;
 pub mod gait;
+pub mod scan;
+pub mod sim;

@@ -834,3 +834,10 @@ fn evaluation_order_without_morphology_is_breeding_order() {
     assert_eq!(evaluation_order(&gen, 0, true), [5, 6, 7, 4]);
     assert_eq!(evaluation_order(&gen, 1, true), [4, 7, 6, 5]);
 }
+
+#[test]
+fn the_supervisor_can_move_to_the_daemon_thread() {
+    fn send<T: Send>() {}
+    send::<Supervisor>();
+    send::<ExperimentView>();
+}
