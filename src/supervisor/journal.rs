@@ -68,6 +68,11 @@ pub enum JournalError {
     /// A simulated crash from [`JournalWriter::inject_crash`] (tests only).
     #[error("injected crash at journal write {0}")]
     InjectedCrash(u64),
+    /// An earlier append failed, possibly leaving a partial line: appending after it would bury
+    /// that line in the middle of the journal. Reopen the experiment (`Supervisor::resume`),
+    /// which cuts it off.
+    #[error("{0}: an earlier write failed; reopen the experiment to continue")]
+    Poisoned(PathBuf),
 }
 
 fn io_err(path: &Path) -> impl FnOnce(io::Error) -> JournalError + '_ {
@@ -523,6 +528,7 @@ pub struct JournalWriter {
     writes: u64,
     crash: Option<(u64, usize)>,
     durability: Durability,
+    poisoned: bool,
 }
 
 impl JournalWriter {
@@ -547,6 +553,7 @@ impl JournalWriter {
             writes: 0,
             crash: None,
             durability: Durability::PowerLoss,
+            poisoned: false,
         })
     }
 
@@ -568,8 +575,20 @@ impl JournalWriter {
         self.crash = Some((self.writes + after_writes, torn_bytes));
     }
 
-    /// Appends one event; returns its sequence number once it is on disk.
+    /// Appends one event; returns its sequence number once it is on disk. After a failure the
+    /// writer refuses further lines ([`JournalError::Poisoned`]).
     pub fn append(&mut self, entry: &Entry) -> Result<u64, JournalError> {
+        if self.poisoned {
+            return Err(JournalError::Poisoned(self.path.clone()));
+        }
+        let result = self.write_line(entry);
+        if result.is_err() {
+            self.poisoned = true;
+        }
+        result
+    }
+
+    fn write_line(&mut self, entry: &Entry) -> Result<u64, JournalError> {
         let at_unix_ms = SystemTime::now()
             .duration_since(UNIX_EPOCH)
             .map(|d| d.as_millis() as u64)
@@ -734,6 +753,12 @@ mod tests {
         ));
         let c = read_journal(&path).unwrap();
         assert_eq!((c.lines.len(), c.torn_bytes), (2, 10));
+        // No line may follow the torn one.
+        assert!(matches!(
+            w.append(&entry(3)),
+            Err(JournalError::Poisoned(_))
+        ));
+        assert_eq!(read_journal(&path).unwrap().torn_bytes, 10);
     }
 
     #[test]

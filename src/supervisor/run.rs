@@ -780,7 +780,8 @@ impl Supervisor {
     }
 
     /// Runs the experiment until it finishes or the operator aborts. Journal or file errors
-    /// stop it with an error; the experiment then resumes from its journal.
+    /// stop it with an error; drop the supervisor and [`Supervisor::resume`] to continue (the
+    /// journal writer refuses further lines after a failed one).
     pub fn run(
         &mut self,
         evaluator: &mut dyn Evaluator,
