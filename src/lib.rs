@@ -12,4 +12,5 @@ pub mod evolution;
 pub mod gait;
 pub mod imu;
 pub mod robot;
+pub mod supervisor;
 pub mod transport;

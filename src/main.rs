@@ -30,6 +30,9 @@ enum Command {
     /// Run the simulated robot in real time on pseudo-terminals (`--pty`).
     #[command(long_about = cli::sim::LONG_ABOUT)]
     Sim(cli::sim::SimArgs),
+    /// Run or resume an experiment on a deterministic fake robot (for the kill -9 test).
+    #[command(name = "__fake-experiment", hide = true)]
+    FakeExperiment(cli::fake_experiment::FakeExperimentArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -45,5 +48,6 @@ fn main() -> anyhow::Result<()> {
         Command::Gait(args) => cli::gait::run(args),
         Command::Scan(args) => cli::scan::run(&args),
         Command::Sim(args) => cli::sim::run(&args),
+        Command::FakeExperiment(args) => cli::fake_experiment::run(&args),
     }
 }
