@@ -24,8 +24,13 @@ impl Drop for Sim {
 }
 
 fn start_sim() -> (Sim, String, String) {
+    start_sim_with(&[])
+}
+
+fn start_sim_with(extra: &[&str]) -> (Sim, String, String) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_dyret"))
         .args(["sim", "--pty"])
+        .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
@@ -136,4 +141,24 @@ fn serial_transport_and_dyret_scan_talk_to_the_simulator() {
     }
     let last = samples[samples.len() - 1];
     assert!((last.acceleration_m_s2[2] - 9.81).abs() < 0.2, "{last:?}");
+}
+
+#[test]
+fn the_physics_world_behind_the_pty_answers_the_same_bus() {
+    let (_sim, servo_path, _imu) = start_sim_with(&["--physics"]);
+    let port = SerialTransport::open(&servo_path, 1_000_000).expect("open the servo pty");
+    let mut bus = DynamixelBus::new(port, config());
+    let ids: Vec<u8> = (0..12).collect();
+    let r = bus
+        .sync_read(mx::STATE_BLOCK_ADDRESS, mx::STATE_BLOCK_LEN, &ids)
+        .unwrap();
+    assert!(r.all_ok(), "{:?}", r.errors().collect::<Vec<_>>());
+    // Torque off on the physics world: the legs have sagged away from the centre position,
+    // which the kinematic plant (every joint at 2048 ticks) never does.
+    let moved = ids
+        .iter()
+        .filter(|&&id| matches!(r.field(id, &mx::PRESENT_POSITION), Some(Ok(t)) if (t - 2048).abs() > 20))
+        .count();
+    assert!(moved >= 6, "only {moved} joints away from the centre");
+    assert_eq!(bus.ping(20).unwrap().model(), DeviceModel::ActuatorBoard);
 }

@@ -14,12 +14,15 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use dyret::transport::mock::SimRobot;
 use dyret_sim::clock::SimTime;
-use dyret_sim::{PortKind, SimPort};
+use dyret_sim::devices::mti::MtiConfig;
+use dyret_sim::world::{PhysicsPlant, WorldConfig};
+use dyret_sim::{PortKind, SimConfig, SimPort};
 use serialport::{SerialPort, TTYPort};
 
 /// The long help of `dyret sim`.
 pub const LONG_ABOUT: &str = "Runs the simulated DyRET (12 MX servos at IDs 0-11, the actuator \
-board at ID 20 and an MTi-30 IMU, on the kinematic plant) in real time.
+board at ID 20 and an MTi-30 IMU) in real time, on the kinematic plant or, with --physics, on the \
+rapier3d world.
 
 With --pty, its servo bus and its IMU line are each put on a pseudo-terminal; one JSON line \
 {\"servo_bus\": \"/dev/pts/N\", \"imu\": \"/dev/pts/M\"} is printed on stdout, then the simulator \
@@ -35,6 +38,10 @@ pub struct SimArgs {
     /// Expose the servo bus and the IMU on pseudo-terminals (the only mode so far).
     #[arg(long)]
     pub pty: bool,
+    /// Put the devices on the rapier3d physics world (the robot standing on the ground, servos
+    /// torque-off until the host enables them) instead of the kinematic plant.
+    #[arg(long)]
+    pub physics: bool,
 }
 
 /// Polling period while bytes are flowing; bounds the bridge's added latency.
@@ -50,7 +57,13 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         anyhow::bail!("only `dyret sim --pty` exists so far");
     }
     // The MtiHandle (fault injection) is not needed when serving a pty.
-    let (robot, _mti) = SimRobot::dyret_with_default_mti();
+    let (robot, _mti) = if args.physics {
+        let world =
+            PhysicsPlant::dyret(WorldConfig::default()).context("building the physics world")?;
+        SimRobot::dyret_with_mti(world, SimConfig::default(), MtiConfig::default())
+    } else {
+        SimRobot::dyret_with_default_mti()
+    };
     let servo = Pty::open("servo bus")?;
     let imu = Pty::open("IMU")?;
     let line = serde_json::json!({ "servo_bus": servo.path, "imu": imu.path });
