@@ -1,17 +1,33 @@
 //! Cost of the emulated bus per 100 Hz control tick: one Sync Write of 12 goals and one Bulk Read
-//! of the servos' state block (124×23) and the board's (128×47), read byte by byte as a driver
-//! would, on the kinematic plant. Prints bytes on the wire, bus time per tick and the speed-up over
-//! real time.
+//! of the servos' state block (124×23) and the board's (128×47), read as a driver would (whatever
+//! a `read` returns: USB packets by default, single bytes with `--usb off`), on the kinematic
+//! plant. Prints bytes on the wire, bus time per tick and the speed-up over real time (CPU time
+//! of the thread and wall time).
 //!
-//! `cargo run -p dyret-sim --release --example tick_cost`
+//! `cargo run -p dyret-sim --release --example tick_cost [-- --usb on|off]`
 
 use std::time::{Duration, Instant};
 
 use dyret_firmware_protocol::dynamixel::{self as dxl, Event, StreamDecoder};
-use dyret_sim::SimRobot;
+use dyret_sim::plant::SimplePlant;
+use dyret_sim::{SimConfig, SimRobot};
+
+/// CPU time of this thread (Linux `/proc/thread-self/schedstat`): the machine is shared.
+fn thread_cpu() -> Option<Duration> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: u64 = s.split_whitespace().next()?.parse().ok()?;
+    Some(Duration::from_nanos(ns))
+}
 
 fn main() {
-    let robot = SimRobot::dyret();
+    let args: Vec<String> = std::env::args().collect();
+    let usb = !args.windows(2).any(|w| w[0] == "--usb" && w[1] == "off");
+    let config = if usb {
+        SimConfig::default()
+    } else {
+        SimConfig::byte_level()
+    };
+    let robot = SimRobot::dyret_with(SimplePlant::new(), config);
     let mut port = robot.servo_port();
     let mut buf = [0u8; 1024];
     // Return Delay Time 0 on every servo, as the robot configures them.
@@ -42,6 +58,8 @@ fn main() {
     let tick = Duration::from_millis(10);
     let mut wire_bytes = 0usize;
     let mut bus_time = Duration::ZERO;
+    let mut reads = 0u64;
+    let cpu0 = thread_cpu();
     let wall = Instant::now();
     for k in 0..ticks {
         let start = robot.now();
@@ -61,6 +79,7 @@ fn main() {
         let mut chunk = [0u8; 256];
         while replies < 13 {
             let got = port.read(&mut chunk, Duration::from_millis(5));
+            reads += 1;
             assert!(got > 0, "reply timed out at tick {k}");
             wire_bytes += got;
             rx.feed(&chunk[..got], |e| {
@@ -73,18 +92,28 @@ fn main() {
         robot.advance_to(start.after(tick));
     }
     let wall = wall.elapsed();
+    let cpu = thread_cpu().zip(cpu0).map(|(b, a)| b.saturating_sub(a));
     let simulated = tick * ticks;
     // The same robot without bus traffic: plant steps and device ticks only.
     let idle = Instant::now();
     robot.advance_by(simulated);
     let idle = idle.elapsed();
     println!(
-        "{ticks} ticks: {} bytes/tick on the wire, bus busy {:.0} µs/tick, {:.1} µs wall/tick, {:.0}x real time",
+        "{ticks} ticks, USB delivery {}: {} bytes/tick on the wire, {:.1} reads/tick, bus busy {:.0} µs/tick, {:.1} µs wall/tick, {:.0}x real time",
+        if usb { "on" } else { "off" },
         wire_bytes / ticks as usize,
+        reads as f64 / f64::from(ticks),
         bus_time.as_secs_f64() * 1e6 / f64::from(ticks),
         wall.as_secs_f64() * 1e6 / f64::from(ticks),
         simulated.as_secs_f64() / wall.as_secs_f64()
     );
+    if let Some(cpu) = cpu {
+        println!(
+            "CPU time: {:.1} µs/tick, {:.0}x real time",
+            cpu.as_secs_f64() * 1e6 / f64::from(ticks),
+            simulated.as_secs_f64() / cpu.as_secs_f64()
+        );
+    }
     println!(
         "idle (no bus traffic): {:.1} µs wall/tick, {:.0}x real time",
         idle.as_secs_f64() * 1e6 / f64::from(ticks),

@@ -19,7 +19,7 @@ use crate::line_device::LineDevice;
 use crate::plant::{
     ActuatorState, ImuReading, JointCommand, JointState, Plant, SimplePlant, JOINTS,
 };
-use crate::wire::Line;
+use crate::wire::{Line, UsbDelivery};
 
 /// How a simulated robot is set up.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,6 +30,12 @@ pub struct SimConfig {
     pub imu_baud_rate: u32,
     /// Fixed plant step (and device tick period).
     pub plant_step: Duration,
+    /// How the host receives the servo bus: behind a USB-serial adapter (default: FTDI with a
+    /// 1 ms latency timer, as on DyRET — see [`UsbDelivery`]) or, with `None`, byte by byte at
+    /// each byte's arrival on the line.
+    pub servo_usb: Option<UsbDelivery>,
+    /// The same for the IMU line (default: FTDI, 1 ms).
+    pub imu_usb: Option<UsbDelivery>,
 }
 
 impl Default for SimConfig {
@@ -38,6 +44,20 @@ impl Default for SimConfig {
             bus: BusConfig::default(),
             imu_baud_rate: 115_200,
             plant_step: Duration::from_millis(1),
+            servo_usb: Some(UsbDelivery::FTDI_1MS),
+            imu_usb: Some(UsbDelivery::FTDI_1MS),
+        }
+    }
+}
+
+impl SimConfig {
+    /// The default configuration with both lines seen byte by byte at each byte's arrival on the
+    /// line (no USB-serial adapter): the view of a logic analyser, for tests of line timing.
+    pub fn byte_level() -> Self {
+        Self {
+            servo_usb: None,
+            imu_usb: None,
+            ..Self::default()
         }
     }
 }
@@ -193,7 +213,7 @@ impl SimRobot {
         } else {
             config.plant_step
         };
-        let inner = Inner {
+        let mut inner = Inner {
             now: SimTime::ZERO,
             plant: Box::new(plant),
             step,
@@ -202,12 +222,13 @@ impl SimRobot {
             imu: SerialLine {
                 device: None,
                 to_device: Line::new(),
-                to_host: Line::new(),
+                to_host: Line::with_usb(config.imu_usb),
                 baud_rate: config.imu_baud_rate,
                 rx: Vec::new(),
                 stalled_until: SimTime::ZERO,
             },
         };
+        inner.bus.host_line().set_usb(config.servo_usb);
         Self {
             inner: Arc::new(Mutex::new(inner)),
         }

@@ -248,7 +248,8 @@ impl LineDevice for Echo {
 
 #[test]
 fn line_device_echoes_at_the_line_rate_and_imu_stall_holds_it() {
-    let robot = SimRobot::dyret();
+    // Byte by byte on the line (no USB adapter), to see each echo's own time.
+    let robot = SimRobot::dyret_with(SimplePlant::new(), SimConfig::byte_level());
     robot.set_imu_device(Box::new(Echo::default()));
     let mut imu = robot.imu_port();
     assert_eq!(imu.baud_rate(), 115_200);

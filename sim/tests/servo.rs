@@ -425,9 +425,10 @@ fn fast_sync_read_is_ignored_unless_supported() {
     let mut h = Host::new();
     let fast = pkt(|b| dxl::encode_fast_sync_read(b, 132, 4, &[0, 1]));
     assert!(h.request(&fast).is_empty());
+    // Byte level (no USB adapter): the reply's first byte at its arrival on the line.
     let robot = dyret_sim::SimRobot::new(
         dyret_sim::plant::SimplePlant::new(),
-        dyret_sim::SimConfig::default(),
+        dyret_sim::SimConfig::byte_level(),
     );
     for id in [3u8, 7, 4] {
         let s = EmulatedServo::new(ServoModel::Mx64, id, usize::from(id))

@@ -6,7 +6,8 @@ use std::time::Duration;
 
 use dyret_firmware_protocol::dynamixel::{self as dxl, Event, StreamDecoder};
 use dyret_sim::clock::SimTime;
-use dyret_sim::{SimPort, SimRobot};
+use dyret_sim::plant::SimplePlant;
+use dyret_sim::{SimConfig, SimPort, SimRobot};
 
 /// One status packet as the host received it.
 #[derive(Debug, Clone, PartialEq)]
@@ -29,8 +30,14 @@ pub struct Host {
 pub const US: u64 = 1_000;
 
 impl Host {
+    /// The standard robot on the kinematic plant, its bus seen byte by byte at each byte's
+    /// arrival on the line (no USB-serial adapter: these tests check the line timing; the USB
+    /// delivery on top of it is tested in `usb.rs`).
     pub fn new() -> Self {
-        Self::with(SimRobot::dyret())
+        Self::with(SimRobot::dyret_with(
+            SimplePlant::new(),
+            SimConfig::byte_level(),
+        ))
     }
 
     pub fn with(robot: SimRobot) -> Self {
