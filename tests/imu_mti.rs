@@ -430,9 +430,11 @@ fn goto_config_is_resent_while_streaming<R: Rig>() {
     imu.transport_mut().mti(|d| d.ignore_next_goto_config(3));
     imu.go_to_config().unwrap();
     assert_eq!(imu.counters().goto_config_resends - before, 3);
-    // And the device works normally afterwards.
+    // And the device works normally afterwards: 10 samples in 100 ms, of which the last may
+    // still sit in the USB adapter's last partial packet (up to 1 ms) at the end of the window.
     imu.start_measurement().unwrap();
-    assert_eq!(collect(&mut imu, Duration::from_millis(100)).len(), 10);
+    let n = collect(&mut imu, Duration::from_millis(100)).len();
+    assert!((9..=10).contains(&n), "{n} samples");
 }
 
 fn reset_is_the_fallback_when_goto_config_is_never_acked<R: Rig>() {

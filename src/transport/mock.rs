@@ -89,10 +89,12 @@ mod tests {
         let reply = ping(&mut port);
         assert_eq!(reply.len(), 14);
         assert_eq!(&reply[9..12], &[0x37, 0x01, 45]); // model 311, firmware 45
-                                                      // 10 bytes out + 500 µs return delay + 14 bytes back at 1 Mbaud, then a 2 ms timeout.
+                                                      // 10 bytes out + 500 µs return delay + the first reply byte at 1 Mbaud; the 14-byte
+                                                      // reply is one partial USB packet, handed over 1 ms after that byte (the
+                                                      // adapter's latency timer); then a 2 ms timeout.
         assert_eq!(
             Transport::now(&port) - t0,
-            Duration::from_micros(100 + 500 + 140 + 2000)
+            Duration::from_micros(100 + 500 + 10 + 1000 + 2000)
         );
         assert_eq!(Transport::baud_rate(&port), 1_000_000);
         assert_eq!(Transport::name(&port), "sim:servo_bus");
