@@ -368,6 +368,11 @@ impl Rig {
         ip.warmstart_joints = true;
         // Nothing here is fast or thin enough to tunnel at 2 ms: no CCD.
         ip.max_ccd_substeps = 0;
+        // Speculative contacts within 1 cm (rapier's default is 2 cm): standing, the tibia
+        // capsules' lower ends are ~16 mm above the ground, and at 2 cm each is a contact
+        // constraint on the multibody every step (8 instead of 4, ~10 % of the step). 1 cm is
+        // still 5 steps of a 1 m/s approach at 2 ms.
+        ip.normalized_prediction_distance = 0.01;
 
         let ground = world.insert_body(RigidBodyBuilder::fixed());
         world.insert_collider(
