@@ -12,6 +12,8 @@
 //! machine is shared) and wall time, for one world on one thread and for N worlds on N threads
 //! (default N = available cores).
 
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use dyret_firmware_protocol::control_table::units;
@@ -82,6 +84,32 @@ fn goals(default: &[f64; JOINTS], t_s: f64) -> [f64; JOINTS] {
     q
 }
 
+/// Counts heap allocations, per control tick (all threads).
+struct Counting;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+// SAFETY: forwards to the system allocator unchanged; only counts calls.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: the caller upholds `GlobalAlloc::alloc`'s contract.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: `ptr` came from `System.alloc` with this layout.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: as for `realloc`'s contract.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
 /// CPU time of this thread (Linux `/proc/thread-self/schedstat`).
 fn thread_cpu() -> Option<Duration> {
     let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
@@ -97,6 +125,7 @@ struct Run {
     servo_reads: u64,
     imu_reads: u64,
     imu_bytes: u64,
+    allocations: u64,
     distance_m: f64,
     fallen: bool,
 }
@@ -164,6 +193,7 @@ fn run(args: &Args) -> Result<Run, String> {
     let tick = Duration::from_millis(10);
     let ticks = (args.seconds * 100.0).round() as u64;
     let (mut servo_reads, mut imu_reads, mut imu_bytes) = (0u64, 0u64, 0u64);
+    let allocations0 = ALLOCATIONS.load(Ordering::Relaxed);
     let cpu0 = thread_cpu();
     let t0 = Instant::now();
     for k in 0..ticks {
@@ -199,6 +229,7 @@ fn run(args: &Args) -> Result<Run, String> {
         robot.advance_to(start.after(tick));
     }
     let wall = t0.elapsed();
+    let allocations = ALLOCATIONS.load(Ordering::Relaxed) - allocations0;
     let cpu = match (cpu0, thread_cpu()) {
         (Some(a), Some(b)) => Some(b.saturating_sub(a)),
         _ => None,
@@ -218,6 +249,7 @@ fn run(args: &Args) -> Result<Run, String> {
         servo_reads,
         imu_reads,
         imu_bytes,
+        allocations,
         distance_m: (d[0] * d[0] + d[1] * d[1]).sqrt(),
         fallen: gt.fallen,
     })
@@ -262,10 +294,11 @@ fn main() {
         per(r.wall, r.ticks)
     );
     println!(
-        "  per tick: {:.1} servo-port reads, {:.1} IMU reads ({:.1} bytes); moved {:.3} m, fallen {}",
+        "  per tick: {:.1} servo-port reads, {:.1} IMU reads ({:.1} bytes), {:.1} heap allocations; moved {:.3} m, fallen {}",
         r.servo_reads as f64 / r.ticks as f64,
         r.imu_reads as f64 / r.ticks as f64,
         r.imu_bytes as f64 / r.ticks as f64,
+        r.allocations as f64 / r.ticks as f64,
         r.distance_m,
         r.fallen
     );

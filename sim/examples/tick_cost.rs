@@ -6,11 +6,39 @@
 //!
 //! `cargo run -p dyret-sim --release --example tick_cost [-- --usb on|off]`
 
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use dyret_firmware_protocol::dynamixel::{self as dxl, Event, StreamDecoder};
 use dyret_sim::plant::SimplePlant;
 use dyret_sim::{SimConfig, SimRobot};
+
+/// Counts heap allocations, to check that a control tick allocates nothing in the bus and devices.
+struct Counting;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+// SAFETY: forwards to the system allocator unchanged; only counts calls.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: the caller upholds `GlobalAlloc::alloc`'s contract.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: `ptr` came from `System.alloc` with this layout.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: as for `realloc`'s contract.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
 
 /// CPU time of this thread (Linux `/proc/thread-self/schedstat`): the machine is shared.
 fn thread_cpu() -> Option<Duration> {
@@ -60,18 +88,16 @@ fn main() {
     let mut bus_time = Duration::ZERO;
     let mut reads = 0u64;
     let cpu0 = thread_cpu();
+    let mut allocations = 0;
     let wall = Instant::now();
     for k in 0..ticks {
         let start = robot.now();
         for (j, g) in goals.iter_mut().enumerate() {
             *g = (2048 + ((k as i32 + j as i32) % 200 - 100)).to_le_bytes();
         }
-        let sw: Vec<(u8, &[u8])> = goals
-            .iter()
-            .enumerate()
-            .map(|(i, g)| (i as u8, &g[..]))
-            .collect();
+        let sw: [(u8, &[u8]); 12] = std::array::from_fn(|i| (i as u8, &goals[i][..]));
         let n = dxl::encode_sync_write(&mut buf, 116, 4, &sw).unwrap();
+        let before = ALLOCATIONS.load(Ordering::Relaxed);
         port.write_all(&buf[..n]);
         port.write_all(&read_req[..read_len]);
         wire_bytes += n + read_len;
@@ -90,6 +116,10 @@ fn main() {
         }
         bus_time += robot.now().since(start);
         robot.advance_to(start.after(tick));
+        if k > 0 {
+            // The first tick may still grow buffers.
+            allocations += ALLOCATIONS.load(Ordering::Relaxed) - before;
+        }
     }
     let wall = wall.elapsed();
     let cpu = thread_cpu().zip(cpu0).map(|(b, a)| b.saturating_sub(a));
@@ -109,9 +139,10 @@ fn main() {
     );
     if let Some(cpu) = cpu {
         println!(
-            "CPU time: {:.1} µs/tick, {:.0}x real time",
+            "CPU time: {:.1} µs/tick, {:.0}x real time; {:.2} heap allocations per tick in the bus and devices",
             cpu.as_secs_f64() * 1e6 / f64::from(ticks),
-            simulated.as_secs_f64() / cpu.as_secs_f64()
+            simulated.as_secs_f64() / cpu.as_secs_f64(),
+            allocations as f64 / f64::from(ticks - 1)
         );
     }
     println!(
