@@ -40,8 +40,11 @@
 //! - **Time.** A fixed step ([`WorldConfig::dt_s`], 2 ms by default: five steps per 100 Hz control
 //!   tick; the largest the brief allows, because the step costs ~40 µs whatever its length; the
 //!   stiffest P gain of the control table is stable at it, see the tests; the D term is
-//!   explicit, and the largest D gains make the lighter links oscillate at 2 ms), accumulated from
-//!   whatever durations [`Plant::step`] is given. One solver iteration: more change nothing
+//!   explicit, and the largest D gains make the lighter links oscillate at 2 ms). A 5 ms step (two
+//!   per 100 Hz tick) still stands still and keeps the stiffest P gain stable (tested), and is
+//!   what the whole stack needs for ≥ 100× real time (`stack_bench --dt-ms 5`); the scripted walk
+//!   of `physics_bench` then goes 1.327 m instead of 1.241 m at 2 ms and 1.183 m at 1 ms. Steps
+//!   are accumulated from whatever durations [`Plant::step`] is given. One solver iteration: more change nothing
 //!   measurable in the tests on the multibody and cost ~25 µs each. Deterministic: the same
 //!   description, configuration and command sequence give bit-identical trajectories (single
 //!   thread, no `parallel` feature; the seed only drives the start-pose jitter).

@@ -367,3 +367,53 @@ fn compare_joint_models_standing() {
         println!("{line}");
     }
 }
+
+/// The 5 ms step (two per 100 Hz control tick, what `stack_bench --dt-ms 5` needs for ≥ 100×
+/// real time) stands as still and keeps the stiffest P gain stable.
+#[test]
+fn a_5_ms_step_stands_still_and_the_stiffest_p_gain_is_stable() {
+    let config = WorldConfig {
+        dt_s: 0.005,
+        ..WorldConfig::default()
+    };
+    let mut p = PhysicsPlant::dyret(config.clone()).unwrap();
+    let pose = p.description().default_pose_rad;
+    hold(&mut p, &pose);
+    p.step(Duration::from_secs(1));
+    let settled = p.ground_truth().position_m[2];
+    p.step(Duration::from_secs(9));
+    let gt = p.ground_truth();
+    assert!(!gt.fallen);
+    assert!(
+        (gt.position_m[2] - settled).abs() < 0.003,
+        "{settled} → {gt:?}"
+    );
+    assert!((p.imu().specific_force_m_s2[2] - GRAVITY_M_S2).abs() < 0.05);
+
+    let mut p = PhysicsPlant::dyret(WorldConfig {
+        on_stand_clearance_m: Some(0.2),
+        ..config
+    })
+    .unwrap();
+    for (j, q) in pose.iter().enumerate() {
+        p.command_joint(
+            j,
+            &JointCommand {
+                torque_on: true,
+                goal_rad: *q + 0.05,
+                p_gain_raw: 16_383,
+                i_gain_raw: 1_000,
+                ..JointCommand::default()
+            },
+        );
+    }
+    p.step(Duration::from_millis(1300));
+    for j in 0..JOINTS {
+        let s = p.joint_state(j);
+        assert!(
+            (s.position_rad - pose[j] - 0.05).abs() < 0.01,
+            "joint {j}: {s:?}"
+        );
+        assert!(s.velocity_rad_s.abs() < 0.05, "joint {j}: {s:?}");
+    }
+}
