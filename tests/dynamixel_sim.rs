@@ -843,10 +843,12 @@ fn transport_time_is_simulated() {
     let (_robot, mut bus) = robot();
     let t0 = Transport::now(bus.transport());
     bus.ping(0).unwrap();
-    // Ping: 10 bytes out, 500 µs return delay, 14 bytes back at 1 Mbaud.
+    // Ping: 10 bytes out (100 µs), 500 µs return delay, the reply's first byte after 10 µs; its 14
+    // bytes are less than a 62-byte USB packet, so the adapter hands them over 1 ms after that
+    // first byte (the sim's FTDI model, latency timer 1 ms).
     assert_eq!(
         Transport::now(bus.transport()) - t0,
-        Duration::from_micros(100 + 500 + 140)
+        Duration::from_micros(100 + 500 + 10 + 1000)
     );
 }
 
@@ -859,9 +861,10 @@ fn return_delay_is_set_and_used_for_timing() {
     assert_eq!(bus.read_field(3, &mx::RETURN_DELAY_TIME).unwrap(), 0);
     let t0 = Transport::now(bus.transport());
     bus.ping(3).unwrap();
+    // No return delay: first reply byte 10 µs after the instruction, handed over 1 ms later.
     assert_eq!(
         Transport::now(bus.transport()) - t0,
-        Duration::from_micros(100 + 140)
+        Duration::from_micros(100 + 10 + 1000)
     );
     // EEPROM: refused by the servo while torque is on; the bus keeps its record.
     bus.write_field(3, &mx::TORQUE_ENABLE, 1).unwrap();
