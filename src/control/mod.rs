@@ -1,0 +1,440 @@
+//! The control loop's building blocks: the [`Clock`] (wall clock on the robot, [`SimClock`] in
+//! simulation) and the [`ControlTick`], one pass of ARCHITECTURE.md's "One control tick":
+//!
+//! 1. one Sync Read of the servos' state block (`mx::STATE_BLOCK_ADDRESS`/`LEN`): present
+//!    position, current, temperature;
+//! 2. every IMU sample that arrived ([`Mti30::poll_samples`]);
+//! 3. safety: servo read failures, temperature (stop at [`SafetyLimits::stop_temperature_c`]),
+//!    tilt from the IMU's orientation (a fall), a stale IMU;
+//! 4. the gait's targets at time t ([`Gait::targets`]);
+//! 5. goals through [`Calibration::rad_to_ticks`] (clamped to the calibrated limits) and ONE
+//!    Sync Write of Goal Position;
+//! 6. a [`SampleRecord`] of the tick (time, joints, currents, temperatures, IMU).
+//!
+//! Nothing allocates in a steady-state tick: the goal and ID arrays are fixed, the IMU buffer is
+//! reserved at construction and cleared every tick, and the record is returned by value.
+//!
+//! - [`sim_evaluator`]: the supervisor's [`Evaluator`](crate::supervisor::Evaluator) on the
+//!   simulated robot with the physics world.
+
+pub mod sim_evaluator;
+
+use std::time::{Duration, Instant};
+
+use dyret_firmware_protocol::control_table::mx;
+use dyret_sim::clock::SimTime;
+use dyret_sim::SimRobot;
+
+use crate::dynamixel::{BusError, DynamixelBus};
+use crate::gait::{Gait, JointTargets};
+use crate::imu::{ImuError, ImuSample, Mti30};
+use crate::robot::{Calibration, ConversionError, Joint, Ticks, JOINT_COUNT};
+use crate::supervisor::{EvalFault, SampleRecord};
+use crate::transport::Transport;
+
+/// Amperes per raw Present Current unit of the MX series (3.36 mA).
+const CURRENT_A_PER_RAW: f64 = 0.00336;
+
+/// When the next control tick is due, and waiting for it.
+pub trait Clock {
+    /// Waits until the next tick is due and returns its time since the clock started, s.
+    /// A tick that is already late returns at once (and counts as an overrun).
+    fn wait_next_tick(&mut self) -> f64;
+    /// Ticks that were already due when [`Clock::wait_next_tick`] was called.
+    fn overruns(&self) -> u64;
+}
+
+/// The robot's clock: real time, fixed period, sleeping between ticks.
+#[derive(Debug)]
+pub struct WallClock {
+    start: Instant,
+    period: Duration,
+    ticks: u64,
+    overruns: u64,
+}
+
+impl WallClock {
+    /// A clock ticking every `period`, starting now (the first tick is due at once).
+    pub fn new(period: Duration) -> Self {
+        Self {
+            start: Instant::now(),
+            period,
+            ticks: 0,
+            overruns: 0,
+        }
+    }
+}
+
+impl Clock for WallClock {
+    fn wait_next_tick(&mut self) -> f64 {
+        let due = self
+            .period
+            .saturating_mul(u32::try_from(self.ticks).unwrap_or(u32::MAX));
+        let elapsed = self.start.elapsed();
+        if elapsed < due {
+            std::thread::sleep(due - elapsed);
+        } else if self.ticks > 0 && elapsed > due + self.period / 2 {
+            self.overruns += 1;
+        }
+        self.ticks += 1;
+        due.as_secs_f64()
+    }
+
+    fn overruns(&self) -> u64 {
+        self.overruns
+    }
+}
+
+/// The simulated clock: waiting for the next tick advances the simulated robot (and its physics)
+/// to it, so a simulated run goes as fast as the CPU allows and is deterministic.
+#[derive(Debug)]
+pub struct SimClock {
+    robot: SimRobot,
+    start: SimTime,
+    period: Duration,
+    ticks: u64,
+    overruns: u64,
+}
+
+impl SimClock {
+    /// A clock on `robot` ticking every `period`, starting at the robot's present time.
+    pub fn new(robot: SimRobot, period: Duration) -> Self {
+        let start = robot.now();
+        Self {
+            robot,
+            start,
+            period,
+            ticks: 0,
+            overruns: 0,
+        }
+    }
+}
+
+impl Clock for SimClock {
+    fn wait_next_tick(&mut self) -> f64 {
+        let offset = self
+            .period
+            .saturating_mul(u32::try_from(self.ticks).unwrap_or(u32::MAX));
+        let due = self.start.after(offset);
+        if self.robot.now() > due {
+            self.overruns += 1;
+        }
+        self.robot.advance_to(due);
+        self.ticks += 1;
+        offset.as_secs_f64()
+    }
+
+    fn overruns(&self) -> u64 {
+        self.overruns
+    }
+}
+
+/// Safety thresholds checked every tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafetyLimits {
+    /// A servo at or above this temperature stops the evaluation, °C (issue 7: 70 °C).
+    pub stop_temperature_c: f64,
+    /// Trunk tilt (IMU orientation) above which the robot has fallen, rad.
+    pub max_tilt_rad: f64,
+}
+
+impl Default for SafetyLimits {
+    fn default() -> Self {
+        Self {
+            stop_temperature_c: 70.0,
+            max_tilt_rad: 60f64.to_radians(),
+        }
+    }
+}
+
+/// Why a control tick stopped the gait.
+#[derive(Debug, thiserror::Error)]
+pub enum ControlError {
+    /// The bus itself failed (transport, encoding) during the Sync Read or Sync Write.
+    #[error("servo bus: {0}")]
+    Bus(#[from] BusError),
+    /// A servo did not deliver its state block (timeout, corrupt reply, hardware alert).
+    #[error("servo {id}: state read failed: {detail}")]
+    ServoRead {
+        /// Servo ID.
+        id: u8,
+        /// What the bus reported.
+        detail: String,
+    },
+    /// A servo is too hot to go on.
+    #[error("servo {id} at {temperature_c} °C (stop at {limit_c} °C)")]
+    Overheated {
+        /// Servo ID (= joint index).
+        id: u8,
+        /// Its temperature, °C.
+        temperature_c: f64,
+        /// The stop threshold, °C.
+        limit_c: f64,
+    },
+    /// The IMU says the trunk tilted past the fall threshold.
+    #[error("fall: trunk tilted {tilt_rad:.2} rad")]
+    Fell {
+        /// The tilt, rad.
+        tilt_rad: f64,
+    },
+    /// The IMU stream failed or went stale.
+    #[error("IMU: {0}")]
+    Imu(#[from] ImuError),
+    /// The gait produced an angle with no nearest allowed value (NaN).
+    #[error("goal: {0}")]
+    Goal(#[from] ConversionError),
+}
+
+impl ControlError {
+    /// The supervisor's view of this fault.
+    pub fn to_eval_fault(&self) -> EvalFault {
+        match self {
+            ControlError::Overheated {
+                id, temperature_c, ..
+            } => EvalFault::Overheated {
+                joint: *id,
+                temperature_c: *temperature_c,
+            },
+            ControlError::Fell { .. } => EvalFault::Fell,
+            ControlError::Imu(ImuError::Stale { .. }) => EvalFault::ImuStale,
+            ControlError::Bus(_) | ControlError::ServoRead { .. } | ControlError::Imu(_) => {
+                EvalFault::CommFailure {
+                    detail: self.to_string(),
+                }
+            }
+            ControlError::Goal(_) => EvalFault::Other {
+                detail: self.to_string(),
+            },
+        }
+    }
+}
+
+/// The latest IMU readings held between samples.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct ImuHeld {
+    accel_mps2: [f64; 3],
+    gyro_radps: [f64; 3],
+    orientation_rad: [f64; 3],
+    tilt_rad: f64,
+}
+
+/// Tilt of the sensor's z axis from vertical for orientation quaternion (w, x, y, z), rad.
+fn tilt_of(q: [f64; 4]) -> f64 {
+    let [_, x, y, _] = q;
+    (1.0 - 2.0 * (x * x + y * y)).clamp(-1.0, 1.0).acos()
+}
+
+/// One control tick over a servo bus and an IMU (see the [module docs](self)).
+pub struct ControlTick<S: Transport, I: Transport> {
+    /// The servo bus (public for bring-up and the actuator board, which share it).
+    pub bus: DynamixelBus<S>,
+    /// The IMU, measuring.
+    pub imu: Mti30<I>,
+    calibration: Calibration,
+    ids: [u8; JOINT_COUNT],
+    goals: [(u8, i64); JOINT_COUNT],
+    imu_buf: Vec<ImuSample>,
+    held: ImuHeld,
+    limits: SafetyLimits,
+    targets: JointTargets,
+    clamped_goals: u64,
+}
+
+impl<S: Transport, I: Transport> ControlTick<S, I> {
+    /// A tick over `bus` (servos as the calibration's IDs) and a measuring `imu`.
+    pub fn new(
+        bus: DynamixelBus<S>,
+        imu: Mti30<I>,
+        calibration: Calibration,
+        limits: SafetyLimits,
+    ) -> Self {
+        let ids = calibration.servo_ids();
+        Self {
+            bus,
+            imu,
+            goals: ids.map(|id| (id, 2048)),
+            ids,
+            calibration,
+            imu_buf: Vec::with_capacity(256),
+            held: ImuHeld::default(),
+            limits,
+            targets: JointTargets::default(),
+            clamped_goals: 0,
+        }
+    }
+
+    /// The calibration in use.
+    pub fn calibration(&self) -> &Calibration {
+        &self.calibration
+    }
+
+    /// The servo IDs, joint order.
+    pub fn servo_ids(&self) -> [u8; JOINT_COUNT] {
+        self.ids
+    }
+
+    /// Goals that had to be clamped to the calibrated limits so far.
+    pub fn clamped_goals(&self) -> u64 {
+        self.clamped_goals
+    }
+
+    /// The targets of the last tick.
+    pub fn last_targets(&self) -> &JointTargets {
+        &self.targets
+    }
+
+    /// Drops IMU samples that arrived while nobody ticked (e.g. after a reset).
+    ///
+    /// # Errors
+    /// As [`Mti30::poll_samples`].
+    pub fn drain_imu(&mut self) -> Result<(), ImuError> {
+        self.imu_buf.clear();
+        let r = self.imu.poll_samples(&mut self.imu_buf);
+        self.absorb_imu();
+        r.map(|_| ())
+    }
+
+    fn absorb_imu(&mut self) {
+        if let Some(s) = self.imu_buf.last() {
+            self.held = ImuHeld {
+                accel_mps2: s.acceleration_m_s2,
+                gyro_radps: s.rate_of_turn_rad_s,
+                orientation_rad: [s.roll_rad, s.pitch_rad, s.yaw_rad],
+                tilt_rad: tilt_of(s.quaternion),
+            };
+        }
+        self.imu_buf.clear();
+    }
+
+    /// Sync Write of the goals for `angles_rad` (each through [`Calibration::rad_to_ticks`]).
+    ///
+    /// # Errors
+    /// A NaN angle (nothing is written) or the bus.
+    pub fn write_goals(&mut self, angles_rad: &[f64; JOINT_COUNT]) -> Result<(), ControlError> {
+        for (i, &rad) in angles_rad.iter().enumerate() {
+            let goal = self.calibration.rad_to_ticks(Joint::ALL[i], rad)?;
+            self.clamped_goals += u64::from(goal.clamped);
+            self.goals[i] = (self.ids[i], i64::from(goal.ticks.0));
+        }
+        self.bus.sync_write_field(&mx::GOAL_POSITION, &self.goals)?;
+        Ok(())
+    }
+
+    /// One tick at gait time `t_s`: read, check, compute, write, record. On an error the goals
+    /// of this tick are not written (the servos hold the previous ones).
+    ///
+    /// # Errors
+    /// The first safety check or bus/IMU failure, as a [`ControlError`].
+    pub fn run(&mut self, t_s: f64, gait: &Gait) -> Result<SampleRecord, ControlError> {
+        let mut record = SampleRecord::zeroed(t_s);
+        // 1. State of every servo: one Sync Read.
+        {
+            let reply =
+                self.bus
+                    .sync_read(mx::STATE_BLOCK_ADDRESS, mx::STATE_BLOCK_LEN, &self.ids)?;
+            for (i, &id) in self.ids.iter().enumerate() {
+                let fail = |e: &BusError| ControlError::ServoRead {
+                    id,
+                    detail: e.to_string(),
+                };
+                let position = match reply.field(id, &mx::PRESENT_POSITION) {
+                    Some(Ok(v)) => v,
+                    Some(Err(e)) => return Err(fail(e)),
+                    None => {
+                        return Err(ControlError::ServoRead {
+                            id,
+                            detail: "no reply".into(),
+                        })
+                    }
+                };
+                let current = match reply.field(id, &mx::PRESENT_CURRENT) {
+                    Some(Ok(v)) => v,
+                    Some(Err(e)) => return Err(fail(e)),
+                    None => 0,
+                };
+                let temperature = match reply.field(id, &mx::PRESENT_TEMPERATURE) {
+                    Some(Ok(v)) => v,
+                    Some(Err(e)) => return Err(fail(e)),
+                    None => 0,
+                };
+                let ticks = Ticks(i32::try_from(position).unwrap_or(i32::MAX));
+                record.joint_position_rad[i] = self.calibration.ticks_to_rad(Joint::ALL[i], ticks);
+                record.joint_current_a[i] = current as f64 * CURRENT_A_PER_RAW;
+                record.joint_temperature_c[i] = temperature as f64;
+            }
+        }
+        // 2. Every IMU sample that arrived.
+        let imu = self.imu.poll_samples(&mut self.imu_buf);
+        self.absorb_imu();
+        imu?;
+        record.accel_mps2 = self.held.accel_mps2;
+        record.gyro_radps = self.held.gyro_radps;
+        record.orientation_rad = self.held.orientation_rad;
+        // 3. Safety.
+        for (i, &t) in record.joint_temperature_c.iter().enumerate() {
+            if t >= self.limits.stop_temperature_c {
+                return Err(ControlError::Overheated {
+                    id: self.ids[i],
+                    temperature_c: t,
+                    limit_c: self.limits.stop_temperature_c,
+                });
+            }
+        }
+        if self.held.tilt_rad > self.limits.max_tilt_rad {
+            return Err(ControlError::Fell {
+                tilt_rad: self.held.tilt_rad,
+            });
+        }
+        // 4. Gait targets; 5. one Sync Write of the clamped goals.
+        gait.targets(t_s, &mut self.targets);
+        let angles = self.targets.joints_rad;
+        self.write_goals(&angles)?;
+        // 6. The record.
+        Ok(record)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tilt_of_level_and_tipped() {
+        assert!(tilt_of([1.0, 0.0, 0.0, 0.0]).abs() < 1e-12);
+        let h = std::f64::consts::FRAC_PI_4;
+        // 90° about x.
+        let q = [h.cos(), h.sin(), 0.0, 0.0];
+        assert!((tilt_of(q) - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+        // Yaw alone is no tilt.
+        let q = [h.cos(), 0.0, 0.0, h.sin()];
+        assert!(tilt_of(q).abs() < 1e-9);
+    }
+
+    #[test]
+    fn faults_map_to_eval_faults() {
+        let e = ControlError::Overheated {
+            id: 4,
+            temperature_c: 71.0,
+            limit_c: 70.0,
+        };
+        assert_eq!(
+            e.to_eval_fault(),
+            EvalFault::Overheated {
+                joint: 4,
+                temperature_c: 71.0
+            }
+        );
+        assert_eq!(
+            ControlError::Fell { tilt_rad: 1.2 }.to_eval_fault(),
+            EvalFault::Fell
+        );
+        assert!(matches!(
+            ControlError::ServoRead {
+                id: 1,
+                detail: "timeout".into()
+            }
+            .to_eval_fault(),
+            EvalFault::CommFailure { .. }
+        ));
+    }
+}

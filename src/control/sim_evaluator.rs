@@ -1,0 +1,380 @@
+//! [`SimEvaluator`]: the supervisor's [`Evaluator`] on the simulated DyRET with the rapier3d
+//! physics world, driven through the same bus, IMU driver and [`ControlTick`] as the robot.
+//!
+//! - **Bring-up** (once, [`SimEvaluator::new`]): ping every servo and check its model (MX-64 at
+//!   the coxa joints, MX-106 elsewhere) and the actuator board at ID 20; Return Delay 0 and
+//!   Status Return Level 1 (reads only) per servo; torque on by one Sync Write to the twelve
+//!   servo IDs — not a broadcast Write, which would also land on the actuator board's Channel
+//!   Enable registers at the same address; the MTi-30 into measurement. With morphology the
+//!   actuators are homed.
+//! - **Prepare**: the leg lengths of the genotype (morphology genes, else the defaults — no
+//!   actuator move), the gait's start pose (its joint angles at t = 0) commanded, the world reset
+//!   to that pose, then [`SimEvaluatorConfig::settle_s`] of holding it.
+//! - **Evaluate**: the gait at [`SimEvaluatorConfig::period`] (100 Hz) until the ground truth says
+//!   the trunk went `distance_m` forward (world +y, the way the start pose faces) or
+//!   `timeout_s` passed; each sample carries the ground-truth forward/lateral position; the fall
+//!   flag is the world's fall latch (or the IMU tilt check).
+
+use std::time::Duration;
+
+use dyret_firmware_protocol::control_table::mx;
+use dyret_sim::devices::mti::{MtiConfig, MtiHandle};
+use dyret_sim::world::{PhysicsPlant, StartPose, WorldConfig, WorldError};
+use dyret_sim::{SimConfig, SimPort, SimRobot};
+
+use super::{Clock, ControlError, ControlTick, SafetyLimits, SimClock};
+use crate::actuators::{ActuatorBoard, ActuatorError, ChannelSet};
+use crate::dynamixel::{BusConfig, BusError, DeviceModel, DynamixelBus};
+use crate::gait::{Complexity, Gait, GaitError, Genotype, LegExtensions};
+use crate::imu::{ImuError, Mti30, MtiOptions};
+use crate::robot::{Calibration, Joint, JointKind, JOINT_COUNT};
+use crate::supervisor::{EvalFault, EvalSpec, EvaluationOutcome, Evaluator};
+
+/// The actuator board's ID on DyRET's bus.
+pub const BOARD_ID: u8 = 20;
+
+/// How the simulated evaluations run.
+#[derive(Debug, Clone)]
+pub struct SimEvaluatorConfig {
+    /// Gait complexity.
+    pub complexity: f64,
+    /// The physics world.
+    pub world: WorldConfig,
+    /// Control period (10 ms = 100 Hz).
+    pub period: Duration,
+    /// Time holding the start pose after a reset, s.
+    pub settle_s: f64,
+    /// Safety thresholds.
+    pub safety: SafetyLimits,
+    /// Home the actuators at bring-up (needed to set leg lengths).
+    pub morphology: bool,
+}
+
+impl SimEvaluatorConfig {
+    /// 100 Hz, 0.5 s settle, the default world and safety limits.
+    pub fn new(complexity: f64, morphology: bool) -> Self {
+        Self {
+            complexity,
+            world: WorldConfig::default(),
+            period: Duration::from_millis(10),
+            settle_s: 0.5,
+            safety: SafetyLimits::default(),
+            morphology,
+        }
+    }
+}
+
+/// Why the simulated robot could not be brought up.
+#[derive(Debug, thiserror::Error)]
+pub enum BringUpError {
+    /// The physics world refused its configuration.
+    #[error("physics world: {0}")]
+    World(#[from] WorldError),
+    /// The complexity is not in [0, 1].
+    #[error("gait: {0}")]
+    Gait(#[from] GaitError),
+    /// A servo did not answer or the bus failed.
+    #[error("servo {id}: {source}")]
+    Servo {
+        /// Servo ID.
+        id: u8,
+        /// The bus error.
+        source: BusError,
+    },
+    /// A servo of the wrong model answered.
+    #[error("servo {id}: expected {expected:?}, found {found:?}")]
+    WrongModel {
+        /// Servo ID.
+        id: u8,
+        /// The model the calibration expects.
+        expected: DeviceModel,
+        /// What answered.
+        found: DeviceModel,
+    },
+    /// Torque on failed.
+    #[error("torque on: {0}")]
+    Bus(#[from] BusError),
+    /// The actuator board.
+    #[error("actuator board: {0}")]
+    Actuators(#[from] ActuatorError),
+    /// The actuators did not finish homing.
+    #[error("actuators still homing after {0} s")]
+    HomingTimeout(f64),
+    /// The IMU.
+    #[error("IMU: {0}")]
+    Imu(#[from] ImuError),
+}
+
+/// The simulated DyRET as the supervisor's robot (see the [module docs](self)).
+pub struct SimEvaluator {
+    robot: SimRobot,
+    _mti: MtiHandle,
+    tick: ControlTick<SimPort, SimPort>,
+    board: ActuatorBoard,
+    config: SimEvaluatorConfig,
+    complexity: Complexity,
+    gait: Option<Gait>,
+}
+
+impl std::fmt::Debug for SimEvaluator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimEvaluator")
+            .field("config", &self.config)
+            .finish_non_exhaustive()
+    }
+}
+
+fn expected_model(joint: Joint) -> DeviceModel {
+    match joint.kind {
+        JointKind::Coxa => DeviceModel::Mx64,
+        JointKind::Femur | JointKind::Tibia => DeviceModel::Mx106,
+    }
+}
+
+impl SimEvaluator {
+    /// Builds the simulated robot on the physics world and brings it up.
+    ///
+    /// # Errors
+    /// Any device missing or misbehaving, as a [`BringUpError`].
+    pub fn new(config: SimEvaluatorConfig) -> Result<Self, BringUpError> {
+        let complexity = Complexity::new(config.complexity)?;
+        let plant = PhysicsPlant::dyret(config.world.clone())?;
+        let (robot, mti) =
+            SimRobot::dyret_with_mti(plant, SimConfig::default(), MtiConfig::default());
+        let calibration = Calibration::nominal();
+        let mut bus = DynamixelBus::new(robot.servo_port(), BusConfig::default());
+        let ids = calibration.servo_ids();
+        for (i, &id) in ids.iter().enumerate() {
+            let info = bus
+                .ping(id)
+                .map_err(|source| BringUpError::Servo { id, source })?;
+            let expected = expected_model(Joint::ALL[i]);
+            if info.model() != expected {
+                return Err(BringUpError::WrongModel {
+                    id,
+                    expected,
+                    found: info.model(),
+                });
+            }
+            bus.set_return_delay(id, Duration::ZERO)
+                .map_err(|source| BringUpError::Servo { id, source })?;
+            bus.set_status_return_level(id, 1)
+                .map_err(|source| BringUpError::Servo { id, source })?;
+        }
+        let board = ActuatorBoard::connect(&mut bus, BOARD_ID)?;
+        let torque_on = ids.map(|id| (id, 1));
+        bus.sync_write_field(&mx::TORQUE_ENABLE, &torque_on)?;
+        let imu = Mti30::open(robot.imu_port(), None, MtiOptions::default())?;
+        let tick = ControlTick::new(bus, imu, calibration, config.safety);
+        let mut evaluator = Self {
+            robot,
+            _mti: mti,
+            tick,
+            board,
+            config,
+            complexity,
+            gait: None,
+        };
+        if evaluator.config.morphology {
+            evaluator.home_actuators()?;
+        }
+        Ok(evaluator)
+    }
+
+    /// The simulated robot (ground truth, fault injection, the emulated devices).
+    pub fn robot(&self) -> &SimRobot {
+        &self.robot
+    }
+
+    /// The control tick (its bus, IMU and calibration).
+    pub fn tick(&self) -> &ControlTick<SimPort, SimPort> {
+        &self.tick
+    }
+
+    /// The control tick, mutable (to drive it tick by tick in tests and tools).
+    pub fn tick_mut(&mut self) -> &mut ControlTick<SimPort, SimPort> {
+        &mut self.tick
+    }
+
+    /// The control period.
+    pub fn period(&self) -> Duration {
+        self.config.period
+    }
+
+    fn home_actuators(&mut self) -> Result<(), BringUpError> {
+        self.board.home(&mut self.tick.bus, ChannelSet::ALL)?;
+        let limit_s = 60.0;
+        let mut waited_s = 0.0;
+        loop {
+            let status = self.board.read_status(&mut self.tick.bus)?;
+            if status.homing().is_empty() && status.homed == ChannelSet::ALL {
+                return Ok(());
+            }
+            if waited_s > limit_s {
+                return Err(BringUpError::HomingTimeout(limit_s));
+            }
+            self.robot.advance_by(Duration::from_millis(100));
+            waited_s += 0.1;
+            // Keep the IMU stream drained so it is not stale when the walk starts.
+            let _ = self.tick.drain_imu();
+        }
+    }
+
+    /// Moves the actuators to `ext` (all legs) and waits until they stop.
+    fn set_extensions(&mut self, ext: LegExtensions) -> Result<(), EvalFault> {
+        let comm = |e: ActuatorError| EvalFault::CommFailure {
+            detail: format!("actuator board: {e}"),
+        };
+        let lengths = std::array::from_fn(|c| {
+            if c % 2 == 0 {
+                ext.femur_mm
+            } else {
+                ext.tibia_mm
+            }
+        });
+        self.board
+            .set_lengths_mm(&mut self.tick.bus, &lengths)
+            .map_err(comm)?;
+        let mut waited_s = 0.0;
+        loop {
+            let status = self.board.read_status(&mut self.tick.bus).map_err(comm)?;
+            if let Some(c) = status.stuck().iter().next() {
+                return Err(EvalFault::StuckActuator {
+                    actuator: c.index() as u8,
+                });
+            }
+            if status.moving().is_empty() {
+                return Ok(());
+            }
+            if waited_s > 30.0 {
+                return Err(EvalFault::Other {
+                    detail: "actuators still moving after 30 s".into(),
+                });
+            }
+            self.robot.advance_by(Duration::from_millis(50));
+            waited_s += 0.05;
+            let _ = self.tick.drain_imu();
+        }
+    }
+
+    /// The gait of `genotype` at this evaluator's complexity.
+    ///
+    /// # Errors
+    /// A genotype the gait refuses.
+    pub fn gait_of(&self, genotype: &[f64]) -> Result<Gait, EvalFault> {
+        let g = Genotype::from_slice(genotype).map_err(|e| EvalFault::Other {
+            detail: format!("genotype: {e}"),
+        })?;
+        Ok(Gait::new(&g, self.complexity, LegExtensions::default()))
+    }
+
+    fn phenotype(gait: &Gait) -> serde_json::Value {
+        let p = gait.params();
+        let mut map = serde_json::Map::new();
+        for v in p.gait.iter().chain(p.morphology.iter().flatten()) {
+            map.insert(v.spec.name.to_string(), serde_json::json!(v.value));
+        }
+        serde_json::Value::Object(map)
+    }
+}
+
+impl Evaluator for SimEvaluator {
+    fn prepare(&mut self, genotype: &[f64], _spec: &EvalSpec) -> Result<(), EvalFault> {
+        let gait = self.gait_of(genotype)?;
+        if self.config.morphology {
+            self.set_extensions(gait.extensions())?;
+        }
+        // The start pose: the gait at t = 0, commanded first so the servos hold it after the
+        // reset, clamped to the calibrated limits as every goal is.
+        let mut targets = crate::gait::JointTargets::default();
+        gait.targets(0.0, &mut targets);
+        let cal = self.tick.calibration();
+        let mut start = [0.0; JOINT_COUNT];
+        for (i, q) in start.iter_mut().enumerate() {
+            let joint = Joint::ALL[i];
+            let goal = cal
+                .rad_to_ticks(joint, targets.joints_rad[i])
+                .map_err(|e| EvalFault::Other {
+                    detail: e.to_string(),
+                })?;
+            *q = cal.ticks_to_rad(joint, goal.ticks);
+        }
+        self.tick
+            .write_goals(&start)
+            .map_err(|e| e.to_eval_fault())?;
+        self.robot.with_plant_as::<PhysicsPlant, _>(|p| {
+            p.reset_to(&StartPose {
+                joints_rad: start,
+                tilt_rad: [0.0; 2],
+            });
+        });
+        let _ = self.tick.drain_imu();
+        // Hold the start pose (the gait frozen at t = 0) while the robot settles.
+        let mut clock = SimClock::new(self.robot.clone(), self.config.period);
+        let ticks = (self.config.settle_s / self.config.period.as_secs_f64()).round() as u64;
+        for _ in 0..ticks {
+            clock.wait_next_tick();
+            match self.tick.run(0.0, &gait) {
+                // A fall while settling is seen by the evaluation (the latch stays set).
+                Ok(_) | Err(ControlError::Fell { .. }) => {}
+                Err(e) => return Err(e.to_eval_fault()),
+            }
+        }
+        self.gait = Some(gait);
+        Ok(())
+    }
+
+    fn evaluate(
+        &mut self,
+        genotype: &[f64],
+        spec: &EvalSpec,
+    ) -> Result<EvaluationOutcome, EvalFault> {
+        let gait = match self.gait.take() {
+            Some(g) => g,
+            None => self.gait_of(genotype)?,
+        };
+        let truth = |robot: &SimRobot| {
+            robot
+                .with_plant_as::<PhysicsPlant, _>(|p| p.ground_truth())
+                .ok_or_else(|| EvalFault::PositionUnavailable {
+                    reason: "the simulated robot has no physics world".into(),
+                })
+        };
+        let start = truth(&self.robot)?;
+        let period_s = self.config.period.as_secs_f64();
+        let max_ticks = (spec.timeout_s / period_s).ceil() as usize;
+        let mut samples = Vec::with_capacity(max_ticks + 1);
+        let mut clock = SimClock::new(self.robot.clone(), self.config.period);
+        let mut fell = false;
+        for _ in 0..=max_ticks {
+            let t_s = clock.wait_next_tick();
+            let gt = truth(&self.robot)?;
+            let forward_m = gt.position_m[1] - start.position_m[1];
+            let lateral_m = gt.position_m[0] - start.position_m[0];
+            match self.tick.run(t_s, &gait) {
+                Ok(mut record) => {
+                    record.forward_m = Some(forward_m);
+                    record.lateral_m = Some(lateral_m);
+                    samples.push(record);
+                }
+                Err(ControlError::Fell { .. }) => {
+                    fell = true;
+                    break;
+                }
+                Err(e) => return Err(e.to_eval_fault()),
+            }
+            if gt.fallen {
+                fell = true;
+                break;
+            }
+            if forward_m >= spec.distance_m || t_s >= spec.timeout_s {
+                break;
+            }
+        }
+        Ok(EvaluationOutcome {
+            samples,
+            fell,
+            phenotype: Self::phenotype(&gait),
+        })
+    }
+}

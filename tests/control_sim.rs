@@ -1,0 +1,80 @@
+//! The control tick and the simulated evaluator on the physics world: the default gait walks
+//! forward, and every goal written to the servos is within the calibrated limits.
+
+use dyret::control::sim_evaluator::{SimEvaluator, SimEvaluatorConfig};
+use dyret::control::{Clock, ControlError, SimClock};
+use dyret::robot::{Joint, JOINT_COUNT};
+use dyret::supervisor::{EvalSpec, Evaluator};
+use dyret_firmware_protocol::control_table::mx;
+use dyret_sim::devices::EmulatedServo;
+use proptest::prelude::*;
+
+fn evaluator(complexity: f64) -> SimEvaluator {
+    SimEvaluator::new(SimEvaluatorConfig::new(complexity, false)).expect("bring-up")
+}
+
+#[test]
+fn the_default_gait_walks_forward() {
+    let mut sim = evaluator(0.0);
+    let genotype = [0.5; 16];
+    // Never stop at a distance: the whole 10 s.
+    let spec = EvalSpec {
+        distance_m: 100.0,
+        timeout_s: 10.0,
+    };
+    sim.prepare(&genotype, &spec).unwrap();
+    let out = sim.evaluate(&genotype, &spec).unwrap();
+    assert!(!out.fell, "the default gait fell");
+    let last = out.samples.last().unwrap();
+    let forward_m = last.forward_m.unwrap();
+    let lateral_m = last.lateral_m.unwrap();
+    eprintln!(
+        "default gait: {forward_m:.3} m forward, {lateral_m:.3} m sideways in {:.2} s ({:.2} m/min)",
+        last.time_s,
+        forward_m / last.time_s * 60.0
+    );
+    assert!(out.samples.len() >= 1000, "{} samples", out.samples.len());
+    assert!(forward_m > 0.05, "walked {forward_m} m forward");
+    // The samples carry the servos' state.
+    assert!(last.joint_temperature_c.iter().all(|t| *t > 0.0));
+    assert!(last.joint_position_rad.iter().any(|q| q.abs() > 0.01));
+}
+
+fn written_goal_ticks(sim: &SimEvaluator) -> [i64; JOINT_COUNT] {
+    std::array::from_fn(|i| {
+        sim.robot()
+            .with_device::<EmulatedServo, _>(i as u8, |s| {
+                let a = usize::from(mx::GOAL_POSITION.address);
+                let m = s.memory();
+                i64::from(i32::from_le_bytes([m[a], m[a + 1], m[a + 2], m[a + 3]]))
+            })
+            .unwrap_or(-1)
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 6, .. ProptestConfig::default() })]
+    #[test]
+    fn goals_stay_within_the_calibrated_limits(genes in prop::collection::vec(0.0f64..=1.0, 16)) {
+        let mut sim = evaluator(1.0);
+        let spec = EvalSpec { distance_m: 100.0, timeout_s: 10.0 };
+        sim.prepare(&genes, &spec).unwrap();
+        let gait = sim.gait_of(&genes).unwrap();
+        let cal = sim.tick().calibration().clone();
+        let mut clock = SimClock::new(sim.robot().clone(), sim.period());
+        // One whole gait cycle (at most 2 s), checking the goals the servos hold after every tick.
+        let ticks = (gait.period_s().min(2.0) / 0.01).ceil() as usize + 1;
+        for _ in 0..ticks {
+            let t_s = clock.wait_next_tick();
+            match sim.tick_mut().run(t_s, &gait) {
+                Ok(_) | Err(ControlError::Fell { .. }) => {}
+                Err(e) => return Err(TestCaseError::fail(e.to_string())),
+            }
+            let goals = written_goal_ticks(&sim);
+            for (i, &g) in goals.iter().enumerate() {
+                let (lo, hi) = cal.limits_ticks(Joint::ALL[i]);
+                prop_assert!(i64::from(lo.0) <= g && g <= i64::from(hi.0), "joint {i}: {g} outside {lo:?}..{hi:?}");
+            }
+        }
+    }
+}
