@@ -30,6 +30,12 @@ enum Command {
     /// Run the simulated robot in real time on pseudo-terminals (`--pty`).
     #[command(long_about = cli::sim::LONG_ABOUT)]
     Sim(cli::sim::SimArgs),
+    /// Run (or resume) an experiment: NSGA-II over gaits, on the simulated robot with `--sim`.
+    Evolve(cli::evolve::EvolveArgs),
+    /// List the experiments in a state directory.
+    Experiments(cli::evolve::ExperimentsArgs),
+    /// Show one experiment.
+    Experiment(cli::evolve::ExperimentArgs),
     /// Run or resume an experiment on a deterministic fake robot (for the kill -9 test).
     #[command(name = "__fake-experiment", hide = true)]
     FakeExperiment(cli::fake_experiment::FakeExperimentArgs),
@@ -48,6 +54,9 @@ fn main() -> anyhow::Result<()> {
         Command::Gait(args) => cli::gait::run(args),
         Command::Scan(args) => cli::scan::run(&args),
         Command::Sim(args) => cli::sim::run(&args),
+        Command::Evolve(args) => cli::evolve::run(&args),
+        Command::Experiments(args) => cli::evolve::run_list(&args),
+        Command::Experiment(args) => cli::evolve::run_experiment(&args),
         Command::FakeExperiment(args) => cli::fake_experiment::run(&args),
     }
 }

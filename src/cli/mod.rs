@@ -3,6 +3,7 @@
 pub mod calibrate;
 pub mod config;
 pub mod decode;
+pub mod evolve;
 pub mod fake_experiment;
 pub mod gait;
 pub mod scan;

@@ -7,7 +7,12 @@
 //!   servo IDs — not a broadcast Write, which would also land on the actuator board's Channel
 //!   Enable registers at the same address; the MTi-30 into measurement. With morphology the
 //!   actuators are homed.
-//! - **Prepare**: the leg lengths of the genotype (morphology genes, else the defaults — no
+//! - **Prepare**: without morphology, a freshly built robot for every evaluation after the first
+//!   (so an evaluation's result depends on its genotype alone, not on the servos' heat or the
+//!   devices' state left by earlier ones: a resumed experiment ends exactly as an uninterrupted
+//!   one). With morphology the robot is kept, as on the real one: its actuators move at 1 mm/s,
+//!   so rebuilding and re-extending them would cost far more than the walk. Then the leg lengths
+//!   of the genotype (morphology genes, else the defaults — no
 //!   actuator move), the gait's start pose (its joint angles at t = 0) commanded, the world reset
 //!   to that pose, then [`SimEvaluatorConfig::settle_s`] of holding it.
 //! - **Evaluate**: the gait at [`SimEvaluatorConfig::period`] (100 Hz) until the ground truth says
@@ -114,6 +119,8 @@ pub struct SimEvaluator {
     config: SimEvaluatorConfig,
     complexity: Complexity,
     gait: Option<Gait>,
+    /// Whether the robot has walked since it was built.
+    used: bool,
 }
 
 impl std::fmt::Debug for SimEvaluator {
@@ -174,6 +181,7 @@ impl SimEvaluator {
             config,
             complexity,
             gait: None,
+            used: false,
         };
         if evaluator.config.morphology {
             evaluator.home_actuators()?;
@@ -281,6 +289,14 @@ impl SimEvaluator {
 impl Evaluator for SimEvaluator {
     fn prepare(&mut self, genotype: &[f64], _spec: &EvalSpec) -> Result<(), EvalFault> {
         let gait = self.gait_of(genotype)?;
+        if self.used && !self.config.morphology {
+            // A fresh robot per evaluation (bring-up costs a few ms): servo temperatures, the
+            // IMU's noise and every device's state start the same, so the fitness depends on
+            // the genotype alone and a resumed experiment ends as an uninterrupted one.
+            *self = Self::new(self.config.clone()).map_err(|e| EvalFault::CommFailure {
+                detail: format!("bringing up the simulated robot: {e}"),
+            })?;
+        }
         if self.config.morphology {
             self.set_extensions(gait.extensions())?;
         }
@@ -340,6 +356,7 @@ impl Evaluator for SimEvaluator {
                     reason: "the simulated robot has no physics world".into(),
                 })
         };
+        self.used = true;
         let start = truth(&self.robot)?;
         let period_s = self.config.period.as_secs_f64();
         let max_ticks = (spec.timeout_s / period_s).ceil() as usize;
