@@ -254,9 +254,10 @@ impl SimEvaluator {
             if status.moving().is_empty() {
                 return Ok(());
             }
-            if waited_s > 30.0 {
+            // The longest stroke (95 mm) at the actuators' 1 mm/s, with a margin.
+            if waited_s > 120.0 {
                 return Err(EvalFault::Other {
-                    detail: "actuators still moving after 30 s".into(),
+                    detail: "actuators still moving after 120 s".into(),
                 });
             }
             self.robot.advance_by(Duration::from_millis(50));
