@@ -4,9 +4,13 @@
 use dyret::control::sim_evaluator::{SimEvaluator, SimEvaluatorConfig};
 use dyret::control::{Clock, ControlError, SimClock};
 use dyret::robot::{Joint, JOINT_COUNT};
-use dyret::supervisor::{EvalSpec, Evaluator};
+use std::time::Duration;
+
+use dyret::supervisor::{EvalFault, EvalSpec, Evaluator};
 use dyret_firmware_protocol::control_table::mx;
 use dyret_sim::devices::EmulatedServo;
+use dyret_sim::world::PhysicsPlant;
+use dyret_sim::Fault;
 use proptest::prelude::*;
 
 fn evaluator(complexity: f64) -> SimEvaluator {
@@ -77,4 +81,73 @@ proptest! {
             }
         }
     }
+}
+
+fn prepared(genotype: &[f64]) -> SimEvaluator {
+    let mut sim = evaluator(0.0);
+    sim.prepare(genotype, &EvalSpec::default()).unwrap();
+    sim
+}
+
+#[test]
+fn an_overheated_servo_stops_the_evaluation() {
+    let genotype = [0.5; 16];
+    let mut sim = prepared(&genotype);
+    sim.robot()
+        .with_plant_as::<PhysicsPlant, _>(|p| p.set_temperature(4, 75.0))
+        .unwrap();
+    match sim.evaluate(&genotype, &EvalSpec::default()) {
+        Err(EvalFault::Overheated {
+            joint,
+            temperature_c,
+        }) => {
+            assert_eq!(joint, 4);
+            assert!(temperature_c >= 70.0);
+        }
+        other => panic!("expected overheating, got {other:?}"),
+    }
+}
+
+#[test]
+fn a_silent_servo_is_a_communication_failure() {
+    let genotype = [0.5; 16];
+    let mut sim = prepared(&genotype);
+    sim.robot()
+        .inject(Fault::Silence {
+            id: 7,
+            silent: true,
+        })
+        .unwrap();
+    match sim.evaluate(&genotype, &EvalSpec::default()) {
+        Err(EvalFault::CommFailure { detail }) => assert!(detail.contains("servo 7"), "{detail}"),
+        other => panic!("expected a communication failure, got {other:?}"),
+    }
+}
+
+#[test]
+fn a_stalled_imu_is_stale_data() {
+    let genotype = [0.5; 16];
+    let mut sim = prepared(&genotype);
+    sim.robot()
+        .inject(Fault::StallImu {
+            duration: Duration::from_secs(1),
+        })
+        .unwrap();
+    assert_eq!(
+        sim.evaluate(&genotype, &EvalSpec::default()),
+        Err(EvalFault::ImuStale)
+    );
+}
+
+#[test]
+fn a_pushed_over_robot_has_fallen() {
+    let genotype = [0.5; 16];
+    let mut sim = prepared(&genotype);
+    sim.robot()
+        .with_plant_as::<PhysicsPlant, _>(|p| p.push_trunk([60.0, 0.0, 0.0], [0.0, 8.0, 0.0]))
+        .unwrap();
+    let out = sim.evaluate(&genotype, &EvalSpec::default()).unwrap();
+    assert!(out.fell);
+    // It stopped early, at the fall.
+    assert!(out.samples.len() < 1000, "{} samples", out.samples.len());
 }
