@@ -1,3 +1,5 @@
-//! The daemon's process-level pieces: for now, systemd integration (sd_notify).
+//! The daemon's pieces: the control socket's protocol ([`api`]) and systemd integration
+//! ([`notify`]).
 
+pub mod api;
 pub mod notify;
