@@ -15,13 +15,14 @@ struct Cli {
 enum Command {
     /// Print what this build of dyret contains.
     Version,
+    /// Run the daemon: start-up, the control loop, the control socket (on the robot or `--sim`).
+    Daemon(cli::daemon::DaemonArgs),
     /// Decode captured bus bytes (hex or raw, on stdin) into JSON lines: one per packet, one per
     /// dropped span.
     Decode(cli::decode::DecodeArgs),
     /// Check or show the daemon's configuration (TOML) and its calibration file.
     Config(cli::config::ConfigArgs),
-    /// Record the joints' zero offsets with torque off and write the calibration file
-    /// (not yet connected to the servo bus).
+    /// Record the joints' zero offsets with torque off and write the calibration file.
     Calibrate(cli::calibrate::CalibrateArgs),
     /// Inspect the gait controller: phenotypes, parameter ranges, side-view drawings.
     Gait(cli::gait::GaitArgs),
@@ -48,6 +49,7 @@ fn main() -> anyhow::Result<()> {
             println!("dyret {}", env!("CARGO_PKG_VERSION"));
             Ok(())
         }
+        Command::Daemon(args) => cli::daemon::run(&args),
         Command::Decode(args) => cli::decode::run(&args),
         Command::Config(args) => cli::config::run(&args),
         Command::Calibrate(args) => cli::calibrate::run(&args),

@@ -1,9 +1,8 @@
 //! `dyret calibrate`: walk the operator through recording the joints' zero offsets.
 //!
 //! The flow itself is [`dyret::robot::calibrate::run`] (tested with a scripted reader and scripted
-//! input). What is missing is a [`dyret::robot::calibrate::JointReader`] on the real bus: it arrives
-//! with the Dynamixel client (`src/dynamixel`), and `run` below then opens the servo port from the
-//! configuration and passes it to the flow.
+//! input); the servo access is [`dyret::daemon::startup::BusJointReader`] on the configured servo
+//! port.
 
 use std::path::PathBuf;
 
@@ -36,12 +35,22 @@ fn base_calibration(args: &CalibrateArgs) -> anyhow::Result<Calibration> {
     })
 }
 
-/// Runs the command.
+/// Runs the command: opens the configured servo port and walks the operator through the flow.
 pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
-    let _base = base_calibration(args)?;
-    anyhow::bail!(
-        "dyret calibrate is not connected to the servo bus yet (it needs the Dynamixel client); \
-         the base calibration is valid and {} was not touched",
-        args.output.display()
-    )
+    let base = base_calibration(args)?;
+    let config = dyret::config::DaemonConfig::load(&args.config)?;
+    let port = config.servo_bus.port.display().to_string();
+    let transport = dyret::transport::serial::SerialTransport::open(&port, config.servo_bus.baud)
+        .map_err(|e| anyhow::anyhow!("servo bus {port}: {e}"))?;
+    let mut bus = dyret::dynamixel::DynamixelBus::new(transport, dyret::dynamixel::BusConfig::default());
+    let mut reader = dyret::daemon::startup::BusJointReader {
+        bus: &mut bus,
+        ids: base.servo_ids(),
+    };
+    let stdin = std::io::stdin();
+    let mut input = stdin.lock();
+    let mut out = std::io::stdout();
+    let outcome = dyret::robot::calibrate::run(&mut reader, &base, &args.output, &mut input, &mut out)?;
+    println!("{outcome:?}");
+    Ok(())
 }

@@ -238,6 +238,7 @@ pub struct ControlTick<S: Transport, I: Transport> {
     limits: SafetyLimits,
     targets: JointTargets,
     clamped_goals: u64,
+    sensed: Sensed,
 }
 
 impl<S: Transport, I: Transport> ControlTick<S, I> {
@@ -260,6 +261,7 @@ impl<S: Transport, I: Transport> ControlTick<S, I> {
             limits,
             targets: JointTargets::default(),
             clamped_goals: 0,
+            sensed: Sensed::default(),
         }
     }
 
@@ -320,56 +322,120 @@ impl<S: Transport, I: Transport> ControlTick<S, I> {
         Ok(())
     }
 
+    /// Steps 1 and 2 of a tick without judging them: one Sync Read of the state block and every
+    /// IMU sample that arrived, into `sensed` (its record, per-servo readings and the IMU's
+    /// result). Nothing allocates unless a device fails (the failure's text).
+    pub fn sense(&mut self, t_s: f64, sensed: &mut Sensed) {
+        sensed.record = SampleRecord::zeroed(t_s);
+        sensed.bus_error = None;
+        match self
+            .bus
+            .sync_read(mx::STATE_BLOCK_ADDRESS, mx::STATE_BLOCK_LEN, &self.ids)
+        {
+            Ok(reply) => {
+                for (i, &id) in self.ids.iter().enumerate() {
+                    let s = &mut sensed.servos[i];
+                    *s = ServoReading::default();
+                    let data = match reply.get(id) {
+                        Some(Ok(data)) => Some(data),
+                        Some(Err(BusError::HardwareAlert { bits, .. })) => {
+                            s.alert = true;
+                            s.hardware_error = bits.unwrap_or(0);
+                            reply.raw_data(id)
+                        }
+                        Some(Err(e)) => {
+                            s.failure = Some(e.to_string());
+                            None
+                        }
+                        None => {
+                            s.failure = Some("no reply".into());
+                            None
+                        }
+                    };
+                    let Some(data) = data else { continue };
+                    let at = mx::STATE_BLOCK_ADDRESS;
+                    let get = |f: &dyret_firmware_protocol::control_table::Field| {
+                        f.decode_in(at, data)
+                    };
+                    let (Some(position), Some(current), Some(voltage), Some(temperature)) = (
+                        get(&mx::PRESENT_POSITION),
+                        get(&mx::PRESENT_CURRENT),
+                        get(&mx::PRESENT_INPUT_VOLTAGE),
+                        get(&mx::PRESENT_TEMPERATURE),
+                    ) else {
+                        s.failure = Some("short state block".into());
+                        continue;
+                    };
+                    s.answered = true;
+                    s.position_ticks = Ticks(i32::try_from(position).unwrap_or(i32::MAX));
+                    s.voltage_v = voltage as f64 * 0.1;
+                    sensed.record.joint_position_rad[i] =
+                        self.calibration.ticks_to_rad(Joint::ALL[i], s.position_ticks);
+                    sensed.record.joint_current_a[i] = current as f64 * CURRENT_A_PER_RAW;
+                    sensed.record.joint_temperature_c[i] = temperature as f64;
+                }
+            }
+            Err(e) => {
+                for s in &mut sensed.servos {
+                    *s = ServoReading::default();
+                }
+                sensed.bus_error = Some(e.to_string());
+            }
+        }
+        let imu = self.imu.poll_samples(&mut self.imu_buf);
+        sensed.imu_samples = self.imu_buf.len();
+        self.absorb_imu();
+        sensed.imu_error = imu.err();
+        sensed.record.accel_mps2 = self.held.accel_mps2;
+        sensed.record.gyro_radps = self.held.gyro_radps;
+        sensed.record.orientation_rad = self.held.orientation_rad;
+        sensed.tilt_rad = self.held.tilt_rad;
+    }
+
     /// One tick at gait time `t_s`: read, check, compute, write, record. On an error the goals
     /// of this tick are not written (the servos hold the previous ones).
     ///
     /// # Errors
     /// The first safety check or bus/IMU failure, as a [`ControlError`].
     pub fn run(&mut self, t_s: f64, gait: &Gait) -> Result<SampleRecord, ControlError> {
-        let mut record = SampleRecord::zeroed(t_s);
-        // 1. State of every servo: one Sync Read.
-        {
-            let reply =
-                self.bus
-                    .sync_read(mx::STATE_BLOCK_ADDRESS, mx::STATE_BLOCK_LEN, &self.ids)?;
-            for (i, &id) in self.ids.iter().enumerate() {
-                let fail = |e: &BusError| ControlError::ServoRead {
-                    id,
-                    detail: e.to_string(),
-                };
-                let position = match reply.field(id, &mx::PRESENT_POSITION) {
-                    Some(Ok(v)) => v,
-                    Some(Err(e)) => return Err(fail(e)),
-                    None => {
-                        return Err(ControlError::ServoRead {
-                            id,
-                            detail: "no reply".into(),
-                        })
-                    }
-                };
-                let current = match reply.field(id, &mx::PRESENT_CURRENT) {
-                    Some(Ok(v)) => v,
-                    Some(Err(e)) => return Err(fail(e)),
-                    None => 0,
-                };
-                let temperature = match reply.field(id, &mx::PRESENT_TEMPERATURE) {
-                    Some(Ok(v)) => v,
-                    Some(Err(e)) => return Err(fail(e)),
-                    None => 0,
-                };
-                let ticks = Ticks(i32::try_from(position).unwrap_or(i32::MAX));
-                record.joint_position_rad[i] = self.calibration.ticks_to_rad(Joint::ALL[i], ticks);
-                record.joint_current_a[i] = current as f64 * CURRENT_A_PER_RAW;
-                record.joint_temperature_c[i] = temperature as f64;
+        let mut sensed = std::mem::take(&mut self.sensed);
+        let r = self.run_sensed(t_s, gait, &mut sensed);
+        self.sensed = sensed;
+        r
+    }
+
+    fn run_sensed(
+        &mut self,
+        t_s: f64,
+        gait: &Gait,
+        sensed: &mut Sensed,
+    ) -> Result<SampleRecord, ControlError> {
+        // 1. State of every servo: one Sync Read; 2. every IMU sample that arrived.
+        self.sense(t_s, sensed);
+        if let Some(detail) = sensed.bus_error.take() {
+            return Err(ControlError::ServoRead { id: 254, detail });
+        }
+        for (i, s) in sensed.servos.iter_mut().enumerate() {
+            if s.alert {
+                return Err(ControlError::ServoRead {
+                    id: self.ids[i],
+                    detail: format!(
+                        "device {}: hardware alert, Hardware Error Status 0x{:02X}",
+                        self.ids[i], s.hardware_error
+                    ),
+                });
+            }
+            if let Some(detail) = s.failure.take() {
+                return Err(ControlError::ServoRead {
+                    id: self.ids[i],
+                    detail,
+                });
             }
         }
-        // 2. Every IMU sample that arrived.
-        let imu = self.imu.poll_samples(&mut self.imu_buf);
-        self.absorb_imu();
-        imu?;
-        record.accel_mps2 = self.held.accel_mps2;
-        record.gyro_radps = self.held.gyro_radps;
-        record.orientation_rad = self.held.orientation_rad;
+        if let Some(e) = sensed.imu_error.take() {
+            return Err(e.into());
+        }
+        let record = sensed.record.clone();
         // 3. Safety.
         for (i, &t) in record.joint_temperature_c.iter().enumerate() {
             if t >= self.limits.stop_temperature_c {
@@ -391,6 +457,59 @@ impl<S: Transport, I: Transport> ControlTick<S, I> {
         self.write_goals(&angles)?;
         // 6. The record.
         Ok(record)
+    }
+
+    /// The goals of the last Sync Write, ticks (joint order).
+    pub fn last_goal_ticks(&self) -> [Ticks; JOINT_COUNT] {
+        self.goals
+            .map(|(_, t)| Ticks(i32::try_from(t).unwrap_or(crate::robot::calibration::NOMINAL_ZERO_TICKS)))
+    }
+}
+
+/// One servo's part of a [`ControlTick::sense`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ServoReading {
+    /// A well-formed status with the state block arrived (possibly with the alert bit).
+    pub answered: bool,
+    /// The alert bit was set (a hardware fault).
+    pub alert: bool,
+    /// Hardware Error Status bits read after an alert (0 if unknown).
+    pub hardware_error: u8,
+    /// Present input voltage, V.
+    pub voltage_v: f64,
+    /// Present position, ticks.
+    pub position_ticks: Ticks,
+    /// Why no data arrived (timeout, corrupt reply), if so.
+    pub failure: Option<String>,
+}
+
+/// What one [`ControlTick::sense`] found.
+#[derive(Debug)]
+pub struct Sensed {
+    /// Positions, currents, temperatures and IMU readings (zero for a servo that failed).
+    pub record: SampleRecord,
+    /// Per servo, joint order.
+    pub servos: [ServoReading; JOINT_COUNT],
+    /// The whole Sync Read failed (transport, encoding).
+    pub bus_error: Option<String>,
+    /// The IMU stream failed or is stale.
+    pub imu_error: Option<ImuError>,
+    /// IMU samples that arrived.
+    pub imu_samples: usize,
+    /// Trunk tilt from the latest IMU orientation, rad.
+    pub tilt_rad: f64,
+}
+
+impl Default for Sensed {
+    fn default() -> Self {
+        Self {
+            record: SampleRecord::zeroed(0.0),
+            servos: Default::default(),
+            bus_error: None,
+            imu_error: None,
+            imu_samples: 0,
+            tilt_rad: 0.0,
+        }
     }
 }
 

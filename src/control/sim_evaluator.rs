@@ -1,7 +1,8 @@
 //! [`SimEvaluator`]: the supervisor's [`Evaluator`] on the simulated DyRET with the rapier3d
 //! physics world, driven through the same bus, IMU driver and [`ControlTick`] as the robot.
 //!
-//! - **Bring-up** (once, [`SimEvaluator::new`]): ping every servo and check its model (MX-64 at
+//! - **Bring-up** (once, [`SimEvaluator::new`], through the daemon's shared
+//!   [`bring_up`](crate::daemon::startup::bring_up)): ping every servo and check its model (MX-64 at
 //!   the coxa joints, MX-106 elsewhere) and the actuator board at ID 20; Return Delay 0 and
 //!   Status Return Level 1 (reads only) per servo; torque on by one Sync Write to the twelve
 //!   servo IDs — not a broadcast Write, which would also land on the actuator board's Channel
@@ -22,17 +23,17 @@
 
 use std::time::Duration;
 
-use dyret_firmware_protocol::control_table::mx;
 use dyret_sim::devices::mti::{MtiConfig, MtiHandle};
 use dyret_sim::world::{PhysicsPlant, StartPose, WorldConfig, WorldError};
 use dyret_sim::{SimConfig, SimPort, SimRobot};
 
 use super::{Clock, ControlError, ControlTick, SafetyLimits, SimClock};
-use crate::actuators::{ActuatorBoard, ActuatorError, ChannelSet};
+use crate::actuators::{ActuatorBoard, ActuatorError};
 use crate::dynamixel::{BusConfig, BusError, DeviceModel, DynamixelBus};
 use crate::gait::{Complexity, Gait, GaitError, Genotype, LegExtensions};
 use crate::imu::{ImuError, Mti30, MtiOptions};
-use crate::robot::{Calibration, Joint, JointKind, JOINT_COUNT};
+use crate::daemon::startup::{bring_up, StartupError, StartupOptions};
+use crate::robot::{Calibration, Joint, JOINT_COUNT};
 use crate::supervisor::{EvalFault, EvalSpec, EvaluationOutcome, Evaluator};
 
 /// The actuator board's ID on DyRET's bus.
@@ -108,6 +109,9 @@ pub enum BringUpError {
     /// The IMU.
     #[error("IMU: {0}")]
     Imu(#[from] ImuError),
+    /// The shared start-up ([`crate::daemon::startup`]) refused.
+    #[error("{0}")]
+    Startup(#[from] StartupError),
 }
 
 /// The simulated DyRET as the supervisor's robot (see the [module docs](self)).
@@ -131,13 +135,6 @@ impl std::fmt::Debug for SimEvaluator {
     }
 }
 
-fn expected_model(joint: Joint) -> DeviceModel {
-    match joint.kind {
-        JointKind::Coxa => DeviceModel::Mx64,
-        JointKind::Femur | JointKind::Tibia => DeviceModel::Mx106,
-    }
-}
-
 impl SimEvaluator {
     /// Builds the simulated robot on the physics world and brings it up.
     ///
@@ -149,43 +146,35 @@ impl SimEvaluator {
         let (robot, mti) =
             SimRobot::dyret_with_mti(plant, SimConfig::default(), MtiConfig::default());
         let calibration = Calibration::nominal();
-        let mut bus = DynamixelBus::new(robot.servo_port(), BusConfig::default());
-        let ids = calibration.servo_ids();
-        for (i, &id) in ids.iter().enumerate() {
-            let info = bus
-                .ping(id)
-                .map_err(|source| BringUpError::Servo { id, source })?;
-            let expected = expected_model(Joint::ALL[i]);
-            if info.model() != expected {
-                return Err(BringUpError::WrongModel {
-                    id,
-                    expected,
-                    found: info.model(),
-                });
-            }
-            bus.set_return_delay(id, Duration::ZERO)
-                .map_err(|source| BringUpError::Servo { id, source })?;
-            bus.set_status_return_level(id, 1)
-                .map_err(|source| BringUpError::Servo { id, source })?;
-        }
-        let board = ActuatorBoard::connect(&mut bus, BOARD_ID)?;
-        let torque_on = ids.map(|id| (id, 1));
-        bus.sync_write_field(&mx::TORQUE_ENABLE, &torque_on)?;
-        let imu = Mti30::open(robot.imu_port(), None, MtiOptions::default())?;
-        let tick = ControlTick::new(bus, imu, calibration, config.safety);
-        let mut evaluator = Self {
+        let bus = DynamixelBus::new(robot.servo_port(), BusConfig::default());
+        let options = StartupOptions {
+            board_id: BOARD_ID,
+            attempts: 1,
+            home_actuators: config.morphology,
+            ..StartupOptions::default()
+        };
+        let imu_port = robot.imu_port();
+        let devices = bring_up(
+            bus,
+            || {
+                Mti30::open(imu_port, None, MtiOptions::default())
+                    .map_err(|e| ("simulated IMU line".to_owned(), e))
+            },
+            &calibration,
+            &options,
+            &mut |d| robot.advance_by(d),
+        )?;
+        let tick = ControlTick::new(devices.bus, devices.imu, calibration, config.safety);
+        let evaluator = Self {
             robot,
             _mti: mti,
             tick,
-            board,
+            board: devices.board,
             config,
             complexity,
             gait: None,
             used: false,
         };
-        if evaluator.config.morphology {
-            evaluator.home_actuators()?;
-        }
         Ok(evaluator)
     }
 
@@ -207,25 +196,6 @@ impl SimEvaluator {
     /// The control period.
     pub fn period(&self) -> Duration {
         self.config.period
-    }
-
-    fn home_actuators(&mut self) -> Result<(), BringUpError> {
-        self.board.home(&mut self.tick.bus, ChannelSet::ALL)?;
-        let limit_s = 60.0;
-        let mut waited_s = 0.0;
-        loop {
-            let status = self.board.read_status(&mut self.tick.bus)?;
-            if status.homing().is_empty() && status.homed == ChannelSet::ALL {
-                return Ok(());
-            }
-            if waited_s > limit_s {
-                return Err(BringUpError::HomingTimeout(limit_s));
-            }
-            self.robot.advance_by(Duration::from_millis(100));
-            waited_s += 0.1;
-            // Keep the IMU stream drained so it is not stale when the walk starts.
-            let _ = self.tick.drain_imu();
-        }
     }
 
     /// Moves the actuators to `ext` (all legs) and waits until they stop.

@@ -1,5 +1,16 @@
-//! The daemon's pieces: the control socket's protocol ([`api`]) and systemd integration
-//! ([`notify`]).
+//! The daemon: the control socket's protocol ([`api`]), start-up ([`startup`]), the control loop
+//! on its own thread ([`control_loop`]), its safety rules ([`safety`]) and timing statistics
+//! ([`timing`]), the [`Service`](api::Service) the socket calls ([`service`]), the socket server
+//! ([`socket`]), assembling it all ([`run`]) and systemd integration ([`notify`]).
 
 pub mod api;
+pub mod control_loop;
 pub mod notify;
+pub mod run;
+pub mod safety;
+pub mod service;
+pub mod socket;
+pub mod startup;
+pub mod timing;
+
+pub use run::{Daemon, DaemonError};

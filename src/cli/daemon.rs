@@ -1,0 +1,109 @@
+//! `dyret daemon`: configuration, start-up, the control loop, the control socket, systemd
+//! notifications, and signals (SIGTERM/SIGINT: stop, rest, torque off, exit 0; SIGUSR1: e-stop).
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use dyret::config::{DaemonConfig, DEFAULT_CONFIG_PATH};
+use dyret::daemon::api::Service;
+use dyret::daemon::control_loop::SimSpeed;
+use dyret::daemon::notify::Notifier;
+use dyret::daemon::{socket, Daemon};
+use dyret::robot::Calibration;
+
+/// Arguments of `dyret daemon`.
+#[derive(clap::Args, Debug)]
+pub struct DaemonArgs {
+    /// The configuration (default /etc/dyret/dyret.toml; with --sim and no --config, the built-in
+    /// defaults and the nominal calibration).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Run on the simulated robot instead of the serial ports.
+    #[arg(long)]
+    pub sim: bool,
+    /// The control socket (overrides paths.socket).
+    #[arg(long)]
+    pub socket: Option<PathBuf>,
+    /// The state directory (overrides paths.state_dir).
+    #[arg(long)]
+    pub state_dir: Option<PathBuf>,
+    /// Simulated time per wall time: 1 (real time), a larger number, or `max`.
+    #[arg(long, default_value = "1")]
+    pub sim_speed: SimSpeed,
+}
+
+/// Runs the daemon until SIGTERM/SIGINT.
+pub fn run(args: &DaemonArgs) -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
+    let (mut config, calibration) = match (&args.config, args.sim) {
+        (None, true) => (DaemonConfig::default(), Calibration::nominal()),
+        (path, _) => {
+            let path = path
+                .clone()
+                .unwrap_or_else(|| PathBuf::from(DEFAULT_CONFIG_PATH));
+            let config = DaemonConfig::load(&path)?;
+            let calibration = if args.sim && !config.paths.calibration_file.exists() {
+                Calibration::nominal()
+            } else {
+                Calibration::load(&config.paths.calibration_file)?
+            };
+            (config, calibration)
+        }
+    };
+    if let Some(s) = &args.socket {
+        config.paths.socket = s.clone();
+    }
+    if let Some(s) = &args.state_dir {
+        config.paths.state_dir = s.clone();
+    }
+    let terminate = Arc::new(AtomicBool::new(false));
+    let estop = Arc::new(AtomicBool::new(false));
+    signal_hook::flag::register(signal_hook::consts::SIGTERM, terminate.clone())?;
+    signal_hook::flag::register(signal_hook::consts::SIGINT, terminate.clone())?;
+    signal_hook::flag::register(signal_hook::consts::SIGUSR1, estop.clone())?;
+    let socket_path = config.paths.socket.clone();
+    let daemon = if args.sim {
+        Daemon::start_sim(config, calibration, args.sim_speed, estop)?
+    } else {
+        Daemon::start_hardware(config, calibration, estop)?
+    };
+    let service: Arc<dyn Service> = daemon.service();
+    let server = socket::spawn_server(&socket_path, service)?;
+    tracing::info!(socket = %socket_path.display(), "ready");
+    let notifier = Notifier::from_env()?;
+    if let Some(n) = &notifier {
+        n.ready()?;
+    }
+    let ping_every = Notifier::ping_interval().unwrap_or(Duration::from_secs(1));
+    let mut last_ping = Instant::now();
+    let mut last_tick = daemon.tick();
+    while !terminate.load(Ordering::SeqCst) && daemon.is_running() {
+        std::thread::sleep(Duration::from_millis(20));
+        if last_ping.elapsed() >= ping_every {
+            let tick = daemon.tick();
+            // Ping only while the loop is making progress.
+            if tick > last_tick {
+                if let Some(n) = &notifier {
+                    let _ = n.watchdog();
+                }
+            }
+            last_tick = tick;
+            last_ping = Instant::now();
+        }
+    }
+    tracing::info!("stopping: rest pose, torque off");
+    if let Some(n) = &notifier {
+        let _ = n.stopping();
+    }
+    server.shutdown();
+    daemon.shutdown();
+    Ok(())
+}

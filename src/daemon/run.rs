@@ -1,0 +1,400 @@
+//! Assembling the daemon: start-up on the loop's own thread (the devices never leave it), then
+//! the control loop; [`Daemon`] holds the service, the thread and, on the sim, the simulated
+//! robot (for ground truth and fault injection in tests).
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::sync_channel;
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use dyret_sim::devices::mti::{MtiConfig, MtiHandle};
+use dyret_sim::world::{PhysicsPlant, WorldConfig};
+use dyret_sim::{SimConfig, SimRobot};
+
+use super::api::{LoopTiming, RobotState, StatusReport};
+use super::control_loop::{
+    rest_pose_rad, Command, ControlLoop, GroundTruth, LoopClock, Shared, SimSpeed,
+};
+use super::service::DaemonService;
+use super::startup::{self, StartupError, StartupOptions};
+use crate::config::{DaemonConfig, ImuBaud};
+use crate::control::{ControlTick, SafetyLimits as TickLimits};
+use crate::dynamixel::{BusConfig, DynamixelBus};
+use crate::imu::{serial_baud_switch, Mti30, MtiOptions};
+use crate::robot::Calibration;
+use crate::transport::serial::SerialTransport;
+use crate::transport::Transport;
+
+/// Why the daemon did not start.
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    /// A device is missing or misbehaves.
+    #[error("start-up: {0}")]
+    Startup(#[from] StartupError),
+    /// The simulated world.
+    #[error("simulated robot: {0}")]
+    Sim(String),
+    /// A serial port could not be opened.
+    #[error("{0}")]
+    Port(String),
+    /// The loop thread died during start-up.
+    #[error("the control loop thread ended during start-up")]
+    Thread,
+}
+
+/// The running daemon.
+pub struct Daemon {
+    service: Arc<DaemonService>,
+    shared: Arc<Shared>,
+    thread: Option<JoinHandle<()>>,
+    sim: Option<(SimRobot, MtiHandle)>,
+}
+
+impl std::fmt::Debug for Daemon {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Daemon").finish_non_exhaustive()
+    }
+}
+
+fn initial_status(backend: &str, rate_hz: u32) -> StatusReport {
+    StatusReport {
+        version: env!("CARGO_PKG_VERSION").to_owned(),
+        backend: backend.to_owned(),
+        uptime_s: 0.0,
+        state: RobotState::Starting,
+        reason: None,
+        estopped: false,
+        timing: LoopTiming {
+            rate_hz: f64::from(rate_hz),
+            ..LoopTiming::default()
+        },
+        servos: Vec::new(),
+        imu: None,
+        actuator_lengths_mm: None,
+        walk: None,
+        warnings: Vec::new(),
+        experiment: None,
+        prompt: None,
+    }
+}
+
+fn options_of(config: &DaemonConfig) -> StartupOptions {
+    let s = &config.servo_settings;
+    StartupOptions {
+        board_id: config.servo_bus.actuator_board_id,
+        return_delay: Duration::from_micros(u64::from(s.return_delay_us)),
+        status_return_level: s.status_return_level,
+        servo_settings: Some(s.clone()),
+        home_actuators: true,
+        attempts: config.retry.startup_attempts.max(1),
+        homing_timeout_s: 120.0,
+    }
+}
+
+fn tick_limits(config: &DaemonConfig) -> TickLimits {
+    TickLimits {
+        stop_temperature_c: config.limits.temperature_stop_c,
+        max_tilt_rad: config.limits.tilt_limit_deg.to_radians(),
+    }
+}
+
+/// Start-up on this thread, then the loop; `Ok` is sent on `ready` once start-up finished.
+#[allow(clippy::too_many_arguments)]
+fn start_and_run<S: Transport, I: Transport>(
+    bus: DynamixelBus<S>,
+    open_imu: impl FnOnce() -> Result<Mti30<I>, (String, crate::imu::ImuError)>,
+    config: DaemonConfig,
+    calibration: Calibration,
+    make_clock: impl FnOnce() -> LoopClock,
+    wait: &mut dyn FnMut(Duration),
+    backend: &'static str,
+    shared: Arc<Shared>,
+    events: tokio::sync::broadcast::Sender<super::api::Event>,
+    commands: std::sync::mpsc::Receiver<super::control_loop::Envelope>,
+    truth: Option<GroundTruth>,
+    ready: std::sync::mpsc::SyncSender<Result<(), StartupError>>,
+) {
+    let options = options_of(&config);
+    let devices = match startup::bring_up(bus, open_imu, &calibration, &options, wait) {
+        Ok(d) => d,
+        Err(e) => {
+            let _ = ready.send(Err(e));
+            return;
+        }
+    };
+    let mut tick = ControlTick::new(devices.bus, devices.imu, calibration, tick_limits(&config));
+    let port = tick.bus.transport().name().to_owned();
+    let reached = startup::move_slowly(
+        &mut tick,
+        &rest_pose_rad(),
+        0.05,
+        Duration::from_secs(10),
+        wait,
+    );
+    match reached {
+        Ok(true) => tracing::info!("at the rest pose"),
+        Ok(false) => tracing::warn!("rest pose not reached within 10 s; holding it anyway"),
+        Err(e) => {
+            let _ = ready.send(Err(StartupError::Bus {
+                port,
+                problem: format!("moving to the rest pose: {e}"),
+            }));
+            return;
+        }
+    }
+    let ids = tick.servo_ids();
+    if let Err(e) = startup::set_profile_velocity(
+        &mut tick.bus,
+        &ids,
+        config.servo_settings.slow_move_profile_velocity_rpm,
+    )
+    .and_then(|()| {
+        startup::arm_bus_watchdog(&mut tick.bus, &ids, config.servo_settings.bus_watchdog_ms)
+    }) {
+        let _ = ready.send(Err(StartupError::Bus {
+            port,
+            problem: format!("arming the bus watchdog: {e}"),
+        }));
+        return;
+    }
+    let _ = tick.drain_imu();
+    let lp = ControlLoop::new(
+        tick,
+        devices.board,
+        make_clock(),
+        config,
+        backend,
+        shared,
+        events,
+        commands,
+        truth,
+    );
+    let _ = ready.send(Ok(()));
+    lp.run();
+}
+
+struct Parts {
+    shared: Arc<Shared>,
+    events: tokio::sync::broadcast::Sender<super::api::Event>,
+    commands: std::sync::mpsc::Receiver<super::control_loop::Envelope>,
+    service: Arc<DaemonService>,
+}
+
+fn parts(backend: &str, config: &DaemonConfig, estop_signal: Arc<AtomicBool>) -> Parts {
+    let shared = Arc::new(Shared {
+        status: Mutex::new(initial_status(backend, config.control.loop_rate_hz)),
+        tick: AtomicU64::new(0),
+        estop: AtomicBool::new(false),
+        estop_signal,
+        estop_requested_tick: AtomicU64::new(0),
+        estops_done: AtomicU64::new(0),
+        estop_effective_tick: AtomicU64::new(0),
+        running: AtomicBool::new(true),
+    });
+    let (events, _) = tokio::sync::broadcast::channel(1024);
+    let (tx, commands) = sync_channel(16);
+    let service = Arc::new(DaemonService::new(tx, shared.clone(), events.clone()));
+    Parts {
+        shared,
+        events,
+        commands,
+        service,
+    }
+}
+
+impl Daemon {
+    /// Starts on the simulated DyRET (physics world) at `speed`; `estop_signal` is the SIGUSR1
+    /// flag (any flag in tests).
+    ///
+    /// # Errors
+    /// A start-up failure.
+    pub fn start_sim(
+        config: DaemonConfig,
+        calibration: Calibration,
+        speed: SimSpeed,
+        estop_signal: Arc<AtomicBool>,
+    ) -> Result<Self, DaemonError> {
+        let plant =
+            PhysicsPlant::dyret(WorldConfig::default()).map_err(|e| DaemonError::Sim(e.to_string()))?;
+        let (robot, mti) = SimRobot::dyret_with_mti(plant, SimConfig::default(), MtiConfig::default());
+        let p = parts("sim", &config, estop_signal);
+        let (ready_tx, ready) = sync_channel(1);
+        let r = robot.clone();
+        let Parts {
+            shared,
+            events,
+            commands,
+            service,
+        } = p;
+        let shared2 = shared.clone();
+        let thread = std::thread::Builder::new()
+            .name("dyret-control".into())
+            .spawn(move || {
+                let bus = DynamixelBus::new(r.servo_port(), BusConfig::default());
+                let imu_port = r.imu_port();
+                let stale = Duration::from_millis(u64::from(config.limits.imu_stale_timeout_ms));
+                let period = config.control.period();
+                let truth_robot = r.clone();
+                let truth: GroundTruth = Box::new(move || {
+                    truth_robot
+                        .with_plant_as::<PhysicsPlant, _>(|p| p.ground_truth())
+                        .map(|g| [g.position_m[0], g.position_m[1], g.position_m[2]])
+                });
+                let clock_robot = r.clone();
+                let wait_robot = r.clone();
+                start_and_run(
+                    bus,
+                    move || {
+                        Mti30::open(
+                            imu_port,
+                            None,
+                            MtiOptions {
+                                stale_after: stale,
+                                ..MtiOptions::default()
+                            },
+                        )
+                        .map_err(|e| ("the simulated IMU line".to_owned(), e))
+                    },
+                    config,
+                    calibration,
+                    move || LoopClock::sim(clock_robot, period, speed),
+                    &mut |d| wait_robot.advance_by(d),
+                    "sim",
+                    shared2,
+                    events,
+                    commands,
+                    Some(truth),
+                    ready_tx,
+                );
+            })
+            .map_err(|_| DaemonError::Thread)?;
+        Self::finish(service, shared, thread, ready, Some((robot, mti)))
+    }
+
+    /// Starts on the serial ports of `config`.
+    ///
+    /// # Errors
+    /// A port that cannot be opened, or a start-up failure.
+    pub fn start_hardware(
+        config: DaemonConfig,
+        calibration: Calibration,
+        estop_signal: Arc<AtomicBool>,
+    ) -> Result<Self, DaemonError> {
+        let servo_port = config.servo_bus.port.display().to_string();
+        let servo = SerialTransport::open(&servo_port, config.servo_bus.baud)
+            .map_err(|e| DaemonError::Port(format!("servo bus {servo_port}: {e}")))?;
+        let imu_path = config.imu.port.display().to_string();
+        let (imu_baud, probe) = match config.imu.baud {
+            ImuBaud::Fixed(b) => (b, false),
+            ImuBaud::Probe => (115_200, true),
+        };
+        let imu = SerialTransport::open(&imu_path, imu_baud)
+            .map_err(|e| DaemonError::Port(format!("IMU {imu_path}: {e}")))?;
+        let p = parts("hardware", &config, estop_signal);
+        let (ready_tx, ready) = sync_channel(1);
+        let Parts {
+            shared,
+            events,
+            commands,
+            service,
+        } = p;
+        let shared2 = shared.clone();
+        let thread = std::thread::Builder::new()
+            .name("dyret-control".into())
+            .spawn(move || {
+                let bus_config = BusConfig {
+                    usb_margin: Duration::from_millis(u64::from(config.servo_bus.usb_margin_ms)),
+                    ..BusConfig::default()
+                };
+                let bus = DynamixelBus::new(servo, bus_config);
+                let stale = Duration::from_millis(u64::from(config.limits.imu_stale_timeout_ms));
+                let period = config.control.period();
+                start_and_run(
+                    bus,
+                    move || {
+                        let options = MtiOptions {
+                            stale_after: stale,
+                            ..MtiOptions::default()
+                        };
+                        let r = if probe {
+                            Mti30::probe(imu, serial_baud_switch(), options).and_then(|mut m| {
+                                let out = crate::imu::default_output();
+                                m.configure_output(&out)?;
+                                m.start_measurement()?;
+                                Ok(m)
+                            })
+                        } else {
+                            Mti30::open(imu, Some(serial_baud_switch()), options)
+                        };
+                        r.map_err(|e| (imu_path, e))
+                    },
+                    config,
+                    calibration,
+                    move || LoopClock::wall(period),
+                    &mut std::thread::sleep,
+                    "hardware",
+                    shared2,
+                    events,
+                    commands,
+                    None,
+                    ready_tx,
+                );
+            })
+            .map_err(|_| DaemonError::Thread)?;
+        Self::finish(service, shared, thread, ready, None)
+    }
+
+    fn finish(
+        service: Arc<DaemonService>,
+        shared: Arc<Shared>,
+        thread: JoinHandle<()>,
+        ready: std::sync::mpsc::Receiver<Result<(), StartupError>>,
+        sim: Option<(SimRobot, MtiHandle)>,
+    ) -> Result<Self, DaemonError> {
+        match ready.recv() {
+            Ok(Ok(())) => Ok(Self {
+                service,
+                shared,
+                thread: Some(thread),
+                sim,
+            }),
+            Ok(Err(e)) => {
+                let _ = thread.join();
+                Err(e.into())
+            }
+            Err(_) => {
+                let _ = thread.join();
+                Err(DaemonError::Thread)
+            }
+        }
+    }
+
+    /// The service (for the socket server and in-process tests).
+    pub fn service(&self) -> Arc<DaemonService> {
+        self.service.clone()
+    }
+
+    /// The simulated robot, on the sim.
+    pub fn sim_robot(&self) -> Option<&SimRobot> {
+        self.sim.as_ref().map(|(r, _)| r)
+    }
+
+    /// Whether the control loop is running.
+    pub fn is_running(&self) -> bool {
+        self.shared.running.load(Ordering::SeqCst)
+    }
+
+    /// The tick being run (grows while the loop is healthy).
+    pub fn tick(&self) -> u64 {
+        self.shared.tick.load(Ordering::SeqCst)
+    }
+
+    /// Stops the gait, rest pose, torque off; waits for the loop to end.
+    pub fn shutdown(mut self) {
+        let _ = self.service.command(Command::Shutdown);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}

@@ -1,0 +1,339 @@
+//! The daemon's safety rules, as pure logic over what a tick sensed (testable without a bus).
+//!
+//! Every tick [`Safety::check`] looks at one [`Sensed`] and reports [`Finding`]s:
+//! - **communication**: a tick in which the Sync Read failed or any servo gave no data counts as
+//!   one failure; `max_consecutive_comm_failures` in a row are a fault (a single glitch is not);
+//! - **hardware alert**: the alert bit in a servo's status (its Hardware Error Status bits);
+//! - **temperature**: a warning once per servo at `temperature_warn_c`, a fault at
+//!   `temperature_stop_c`; [`Safety::cooled`] says when every servo is back at or below
+//!   `temperature_resume_c`;
+//! - **input voltage** outside `[input_voltage_min_v, input_voltage_max_v]`;
+//! - **stale IMU**: no sample for `imu_stale_timeout_ms` (loop time);
+//! - **fall**: trunk tilt beyond `tilt_limit_deg`;
+//! - **stuck actuator** (from the board's status, [`Safety::check_board`]).
+//!
+//! A fault is reported once when its condition starts ("edge"), and stays *active* until the
+//! condition clears; walking is refused while any fault is active ([`Safety::active_reason`]).
+//! What to do about a fault (hold, torque off) is the control loop's business.
+
+use super::api::FaultKind;
+use crate::actuators::BoardStatus;
+use crate::config::SafetyLimits as LimitsConfig;
+use crate::control::Sensed;
+use crate::robot::{Joint, JOINT_COUNT};
+
+/// Something a check found.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Finding {
+    /// Worth telling; nothing stops.
+    Warning(String),
+    /// A safety fault that just started.
+    Fault {
+        /// The class.
+        kind: FaultKind,
+        /// What exactly.
+        detail: String,
+    },
+}
+
+const KINDS: usize = 8;
+
+fn slot(kind: FaultKind) -> usize {
+    match kind {
+        FaultKind::HardwareAlert => 0,
+        FaultKind::Overheated => 1,
+        FaultKind::Voltage => 2,
+        FaultKind::Communication => 3,
+        FaultKind::ImuStale => 4,
+        FaultKind::Fall => 5,
+        FaultKind::StuckActuator => 6,
+        FaultKind::Other => 7,
+    }
+}
+
+/// The safety state of the running daemon.
+#[derive(Debug, Clone)]
+pub struct Safety {
+    limits: LimitsConfig,
+    ids: [u8; JOINT_COUNT],
+    warned: [bool; JOINT_COUNT],
+    comm_failures: u32,
+    last_imu_s: Option<f64>,
+    active: [Option<String>; KINDS],
+}
+
+impl Safety {
+    /// Rules with `limits` for the servos `ids` (joint order).
+    pub fn new(limits: LimitsConfig, ids: [u8; JOINT_COUNT]) -> Self {
+        Self {
+            limits,
+            ids,
+            warned: [false; JOINT_COUNT],
+            comm_failures: 0,
+            last_imu_s: None,
+            active: Default::default(),
+        }
+    }
+
+    /// Consecutive failed ticks so far.
+    pub fn comm_failures(&self) -> u32 {
+        self.comm_failures
+    }
+
+    fn set(&mut self, kind: FaultKind, condition: Option<String>, out: &mut Vec<Finding>) {
+        let s = slot(kind);
+        match condition {
+            Some(detail) => {
+                if self.active[s].is_none() {
+                    out.push(Finding::Fault {
+                        kind,
+                        detail: detail.clone(),
+                    });
+                    self.active[s] = Some(detail);
+                }
+            }
+            None => self.active[s] = None,
+        }
+    }
+
+    /// Whether a fault of `kind` is active.
+    pub fn is_active(&self, kind: FaultKind) -> bool {
+        self.active[slot(kind)].is_some()
+    }
+
+    /// The first active fault, for refusing a walk.
+    pub fn active_reason(&self) -> Option<&str> {
+        self.active.iter().flatten().next().map(String::as_str)
+    }
+
+    /// Checks one tick sensed at loop time `now_s`; appends what it found to `out`.
+    pub fn check(&mut self, now_s: f64, sensed: &Sensed, out: &mut Vec<Finding>) {
+        // Communication.
+        let failed = sensed.bus_error.is_some() || sensed.servos.iter().any(|s| !s.answered);
+        if failed {
+            self.comm_failures = self.comm_failures.saturating_add(1);
+        } else {
+            self.comm_failures = 0;
+        }
+        let comm = (self.comm_failures >= self.limits.max_consecutive_comm_failures.max(1))
+            .then(|| {
+                let what = sensed.bus_error.clone().unwrap_or_else(|| {
+                    let (i, s) = sensed
+                        .servos
+                        .iter()
+                        .enumerate()
+                        .find(|(_, s)| !s.answered)
+                        .map_or((0, None), |(i, s)| (i, s.failure.clone()));
+                    format!(
+                        "servo {} ({}): {}",
+                        self.ids[i],
+                        Joint::ALL[i],
+                        s.unwrap_or_else(|| "no data".into())
+                    )
+                });
+                format!("{} failed ticks in a row; {what}", self.comm_failures)
+            });
+        self.set(FaultKind::Communication, comm, out);
+        // Hardware alerts.
+        let alert = sensed.servos.iter().enumerate().find(|(_, s)| s.alert).map(|(i, s)| {
+            format!(
+                "servo {} ({}): hardware alert, Hardware Error Status 0x{:02X}",
+                self.ids[i],
+                Joint::ALL[i],
+                s.hardware_error
+            )
+        });
+        self.set(FaultKind::HardwareAlert, alert, out);
+        // Temperature and voltage, from the servos that answered.
+        let mut hot = None;
+        let mut voltage = None;
+        for (i, s) in sensed.servos.iter().enumerate() {
+            if !s.answered {
+                continue;
+            }
+            let t = sensed.record.joint_temperature_c[i];
+            if t >= self.limits.temperature_warn_c && !self.warned[i] {
+                self.warned[i] = true;
+                out.push(Finding::Warning(format!(
+                    "servo {} ({}) at {t} °C (warning at {} °C)",
+                    self.ids[i],
+                    Joint::ALL[i],
+                    self.limits.temperature_warn_c
+                )));
+            }
+            if t >= self.limits.temperature_stop_c && hot.is_none() {
+                hot = Some(format!(
+                    "servo {} ({}) at {t} °C (stop at {} °C)",
+                    self.ids[i],
+                    Joint::ALL[i],
+                    self.limits.temperature_stop_c
+                ));
+            }
+            let v = s.voltage_v;
+            if !(self.limits.input_voltage_min_v..=self.limits.input_voltage_max_v).contains(&v)
+                && voltage.is_none()
+            {
+                voltage = Some(format!(
+                    "servo {} ({}) input {v:.1} V outside {}–{} V",
+                    self.ids[i],
+                    Joint::ALL[i],
+                    self.limits.input_voltage_min_v,
+                    self.limits.input_voltage_max_v
+                ));
+            }
+        }
+        // Overheating stays active until the cool-down ends (see `cooled`).
+        if hot.is_some() {
+            self.set(FaultKind::Overheated, hot, out);
+        }
+        self.set(FaultKind::Voltage, voltage, out);
+        // The IMU.
+        if sensed.imu_samples > 0 || self.last_imu_s.is_none() {
+            self.last_imu_s = Some(now_s);
+        }
+        let age_s = now_s - self.last_imu_s.unwrap_or(now_s);
+        let stale_s = f64::from(self.limits.imu_stale_timeout_ms) / 1e3;
+        let stale = (age_s > stale_s)
+            .then(|| format!("no IMU sample for {:.0} ms (limit {stale_s:.3} s)", age_s * 1e3));
+        self.set(FaultKind::ImuStale, stale, out);
+        // A fall.
+        let limit_rad = self.limits.tilt_limit_deg.to_radians();
+        let fall = (sensed.imu_samples > 0 || self.last_imu_s.is_some())
+            .then_some(sensed.tilt_rad)
+            .filter(|&t| t > limit_rad)
+            .map(|t| {
+                format!(
+                    "trunk tilted {:.1}° (limit {}°)",
+                    t.to_degrees(),
+                    self.limits.tilt_limit_deg
+                )
+            });
+        self.set(FaultKind::Fall, fall, out);
+    }
+
+    /// Checks the actuator board's status.
+    pub fn check_board(&mut self, status: &BoardStatus, out: &mut Vec<Finding>) {
+        let stuck = status
+            .stuck()
+            .iter()
+            .next()
+            .map(|c| format!("actuator {} did not move (stuck)", c.index()));
+        self.set(FaultKind::StuckActuator, stuck, out);
+    }
+
+    /// Whether every servo that answered is at or below the resume temperature (and at least one
+    /// answered); ends an overheating fault when so.
+    pub fn cooled(&mut self, sensed: &Sensed) -> bool {
+        let answered = sensed.servos.iter().filter(|s| s.answered).count();
+        let cool = answered == JOINT_COUNT
+            && sensed
+                .record
+                .joint_temperature_c
+                .iter()
+                .all(|&t| t <= self.limits.temperature_resume_c);
+        if cool {
+            self.active[slot(FaultKind::Overheated)] = None;
+        }
+        cool
+    }
+
+    /// Forgets a latched fault of `kind` (e.g. after the operator's rest or torque on).
+    pub fn clear(&mut self, kind: FaultKind) {
+        self.active[slot(kind)] = None;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::DaemonConfig;
+
+    fn healthy() -> Sensed {
+        let mut s = Sensed::default();
+        s.imu_samples = 1;
+        for (i, r) in s.servos.iter_mut().enumerate() {
+            r.answered = true;
+            r.voltage_v = 12.0;
+            s.record.joint_temperature_c[i] = 30.0;
+        }
+        s
+    }
+
+    fn safety() -> Safety {
+        let c = DaemonConfig::default();
+        Safety::new(c.limits, std::array::from_fn(|i| i as u8))
+    }
+
+    #[test]
+    fn a_healthy_tick_finds_nothing() {
+        let mut s = safety();
+        let mut out = Vec::new();
+        s.check(0.0, &healthy(), &mut out);
+        assert!(out.is_empty(), "{out:?}");
+    }
+
+    #[test]
+    fn comm_failures_fault_only_after_n_in_a_row() {
+        let mut s = safety();
+        let mut out = Vec::new();
+        let mut bad = healthy();
+        bad.servos[7].answered = false;
+        bad.servos[7].failure = Some("no reply".into());
+        for t in 0..4 {
+            s.check(t as f64 * 0.01, &bad, &mut out);
+        }
+        assert!(out.is_empty());
+        s.check(0.04, &healthy(), &mut out);
+        for t in 5..10 {
+            s.check(t as f64 * 0.01, &bad, &mut out);
+        }
+        assert_eq!(out.len(), 1, "{out:?}");
+        assert!(matches!(&out[0], Finding::Fault { kind: FaultKind::Communication, detail } if detail.contains("servo 7")));
+        // Reported once while it lasts.
+        s.check(0.11, &bad, &mut out);
+        assert_eq!(out.len(), 1);
+        assert!(s.active_reason().is_some());
+        s.check(0.12, &healthy(), &mut out);
+        assert!(s.active_reason().is_none());
+    }
+
+    #[test]
+    fn heat_warns_once_then_stops_until_cooled() {
+        let mut s = safety();
+        let mut out = Vec::new();
+        let mut warm = healthy();
+        warm.record.joint_temperature_c[4] = 55.0;
+        s.check(0.0, &warm, &mut out);
+        s.check(0.01, &warm, &mut out);
+        assert_eq!(out.len(), 1);
+        assert!(matches!(out[0], Finding::Warning(_)));
+        let mut hot = healthy();
+        hot.record.joint_temperature_c[4] = 71.0;
+        s.check(0.02, &hot, &mut out);
+        assert!(matches!(&out[1], Finding::Fault { kind: FaultKind::Overheated, .. }));
+        assert!(!s.cooled(&warm));
+        assert!(s.is_active(FaultKind::Overheated));
+        assert!(s.cooled(&healthy()));
+        assert!(!s.is_active(FaultKind::Overheated));
+    }
+
+    #[test]
+    fn voltage_imu_and_tilt() {
+        let mut s = safety();
+        let mut out = Vec::new();
+        let mut low = healthy();
+        low.servos[0].voltage_v = 10.0;
+        s.check(0.0, &low, &mut out);
+        assert!(matches!(&out[0], Finding::Fault { kind: FaultKind::Voltage, .. }));
+        let mut quiet = healthy();
+        quiet.imu_samples = 0;
+        s.check(0.05, &quiet, &mut out);
+        assert_eq!(out.len(), 1);
+        s.check(0.2, &quiet, &mut out);
+        assert!(matches!(&out[1], Finding::Fault { kind: FaultKind::ImuStale, .. }));
+        let mut tipped = healthy();
+        tipped.tilt_rad = 1.0;
+        s.check(0.21, &tipped, &mut out);
+        assert!(matches!(&out[2], Finding::Fault { kind: FaultKind::Fall, .. }));
+    }
+}

@@ -1,0 +1,400 @@
+//! Start-up: bring every configured device up, or refuse with a message saying what and where.
+//!
+//! [`bring_up`] is generic over the [`Transport`]s, so the daemon (serial ports or the simulated
+//! robot) and [`SimEvaluator`](crate::control::sim_evaluator::SimEvaluator) share it:
+//!
+//! 1. ping every servo (with retries), check its model (MX-64 at the coxa joints, MX-106
+//!    elsewhere) and log its firmware version; Return Delay Time and Status Return Level;
+//! 2. optionally ([`StartupOptions::servo_settings`]) the position gains per joint kind and the
+//!    slow-move Profile Velocity;
+//! 3. the actuator board (ping, model, limits);
+//! 4. the MTi-30 into measurement (the caller opens it: serial or simulated line);
+//! 5. torque on by a Sync Write of Torque Enable to the servo IDs — never a broadcast Write, which
+//!    would also land on the actuator board's Channel Enable registers at the same address;
+//! 6. optionally home the actuators (torque on, so the robot stands), waiting with `wait`.
+//!
+//! [`move_slowly`] then takes the servos to a pose at the slow Profile Velocity (the daemon's
+//! rest pose), and [`arm_bus_watchdog`] arms the servos' bus watchdog last: once it is armed the
+//! control loop's traffic must not stop, or the servos hold still by themselves.
+
+use std::time::Duration;
+
+use dyret_firmware_protocol::control_table::mx;
+
+use crate::actuators::{ActuatorBoard, ActuatorError, ChannelSet};
+use crate::config::ServoSettings;
+use crate::control::ControlTick;
+use crate::dynamixel::{BusError, DeviceModel, DynamixelBus};
+use crate::imu::{ImuError, ImuSample, Mti30};
+use crate::robot::{Calibration, Joint, JointKind, JOINT_COUNT};
+use crate::transport::Transport;
+
+/// rpm per raw Profile Velocity unit of the MX series.
+const RPM_PER_PROFILE_UNIT: f64 = 0.229;
+
+/// What start-up does beyond the always-needed steps.
+#[derive(Debug, Clone)]
+pub struct StartupOptions {
+    /// The actuator board's ID.
+    pub board_id: u8,
+    /// Return Delay Time of every servo.
+    pub return_delay: Duration,
+    /// Status Return Level of every servo (1: replies to Ping and Read only).
+    pub status_return_level: u8,
+    /// Gains and the slow-move profile velocity (the daemon); `None` keeps the devices' own
+    /// (the simulated evaluator, whose results must not change).
+    pub servo_settings: Option<ServoSettings>,
+    /// Home the actuators.
+    pub home_actuators: bool,
+    /// Attempts of each ping before giving up (at least 1).
+    pub attempts: u32,
+    /// Longest homing, s.
+    pub homing_timeout_s: f64,
+}
+
+impl Default for StartupOptions {
+    fn default() -> Self {
+        Self {
+            board_id: crate::control::sim_evaluator::BOARD_ID,
+            return_delay: Duration::ZERO,
+            status_return_level: 1,
+            servo_settings: None,
+            home_actuators: false,
+            attempts: 3,
+            homing_timeout_s: 60.0,
+        }
+    }
+}
+
+/// Why start-up refused to go on: what is missing or wrong, and where.
+#[derive(Debug, thiserror::Error)]
+pub enum StartupError {
+    /// A servo did not answer, answered wrongly, or refused a setting.
+    #[error("servo {id} ({joint}) on {port}: {problem}")]
+    Servo {
+        /// Bus ID.
+        id: u8,
+        /// Joint name.
+        joint: String,
+        /// Serial device.
+        port: String,
+        /// What went wrong.
+        problem: String,
+    },
+    /// The actuator board.
+    #[error("actuator board {id} on {port}: {problem}")]
+    Board {
+        /// Bus ID.
+        id: u8,
+        /// Serial device.
+        port: String,
+        /// What went wrong.
+        problem: String,
+    },
+    /// The IMU.
+    #[error("IMU on {port}: {problem}")]
+    Imu {
+        /// Serial device.
+        port: String,
+        /// What went wrong.
+        problem: String,
+    },
+    /// A bus-wide step (torque on, the slow move).
+    #[error("servo bus {port}: {problem}")]
+    Bus {
+        /// Serial device.
+        port: String,
+        /// What went wrong.
+        problem: String,
+    },
+}
+
+/// The model the calibration expects at `joint`.
+pub fn expected_model(joint: Joint) -> DeviceModel {
+    match joint.kind {
+        JointKind::Coxa => DeviceModel::Mx64,
+        JointKind::Femur | JointKind::Tibia => DeviceModel::Mx106,
+    }
+}
+
+/// Profile Velocity raw value for `rpm` (0 = unlimited).
+pub fn profile_velocity_raw(rpm: f64) -> i64 {
+    if rpm.is_finite() && rpm > 0.0 {
+        ((rpm / RPM_PER_PROFILE_UNIT).round() as i64).max(1)
+    } else {
+        0
+    }
+}
+
+fn problem_of(e: &BusError, what: &str) -> String {
+    match e {
+        BusError::Timeout { .. } => format!("no reply to {what}"),
+        other => format!("{what}: {other}"),
+    }
+}
+
+/// The brought-up devices.
+pub struct Devices<S: Transport, I: Transport> {
+    /// The servo bus (servos and the actuator board), torque on.
+    pub bus: DynamixelBus<S>,
+    /// The IMU, measuring.
+    pub imu: Mti30<I>,
+    /// The actuator board.
+    pub board: ActuatorBoard,
+}
+
+/// Brings the devices up (see the [module docs](self)). `open_imu` opens the MTi-30 into
+/// measurement; `wait` lets time pass while the actuators home (sleep on hardware, advance the
+/// simulated robot on the sim).
+///
+/// # Errors
+/// The first missing or misbehaving device, as a [`StartupError`] naming it and its port.
+pub fn bring_up<S: Transport, I: Transport>(
+    mut bus: DynamixelBus<S>,
+    open_imu: impl FnOnce() -> Result<Mti30<I>, (String, ImuError)>,
+    calibration: &Calibration,
+    options: &StartupOptions,
+    wait: &mut dyn FnMut(Duration),
+) -> Result<Devices<S, I>, StartupError> {
+    let port = bus.transport().name().to_owned();
+    let ids = calibration.servo_ids();
+    for (i, &id) in ids.iter().enumerate() {
+        let joint = Joint::ALL[i];
+        let servo_err = |problem: String| StartupError::Servo {
+            id,
+            joint: joint.to_string(),
+            port: port.clone(),
+            problem,
+        };
+        let mut last = None;
+        let mut info = None;
+        for _ in 0..options.attempts.max(1) {
+            match bus.ping(id) {
+                Ok(p) => {
+                    info = Some(p);
+                    break;
+                }
+                Err(e) => last = Some(e),
+            }
+        }
+        let Some(info) = info else {
+            let problem = last.map_or_else(|| "no reply to ping".into(), |e| problem_of(&e, "ping"));
+            return Err(servo_err(problem));
+        };
+        let expected = expected_model(joint);
+        if info.model() != expected {
+            return Err(servo_err(format!(
+                "expected {}, found model number {} ({})",
+                expected.name(),
+                info.model_number,
+                info.model().name()
+            )));
+        }
+        tracing::info!(
+            id,
+            joint = %joint,
+            model = info.model().name(),
+            firmware = info.firmware_version,
+            "servo found"
+        );
+        bus.set_return_delay(id, options.return_delay)
+            .map_err(|e| servo_err(problem_of(&e, "setting Return Delay Time")))?;
+        bus.set_status_return_level(id, options.status_return_level)
+            .map_err(|e| servo_err(problem_of(&e, "setting Status Return Level")))?;
+        if let Some(s) = &options.servo_settings {
+            let kind = joint.kind;
+            for (field, value) in [
+                (&mx::POSITION_P_GAIN, s.position_p_gain.get(kind)),
+                (&mx::POSITION_I_GAIN, s.position_i_gain.get(kind)),
+                (&mx::POSITION_D_GAIN, s.position_d_gain.get(kind)),
+            ] {
+                bus.write_field(id, field, i64::from(value))
+                    .map_err(|e| servo_err(problem_of(&e, field.name)))?;
+            }
+            bus.write_field(
+                id,
+                &mx::PROFILE_VELOCITY,
+                profile_velocity_raw(s.slow_move_profile_velocity_rpm),
+            )
+            .map_err(|e| servo_err(problem_of(&e, "setting Profile Velocity")))?;
+        }
+    }
+    let board_err = |problem: String| StartupError::Board {
+        id: options.board_id,
+        port: port.clone(),
+        problem,
+    };
+    let board = ActuatorBoard::connect(&mut bus, options.board_id).map_err(|e| {
+        board_err(match e {
+            ActuatorError::Bus(BusError::Timeout { .. }) => "no reply to ping".into(),
+            other => other.to_string(),
+        })
+    })?;
+    tracing::info!(id = options.board_id, "actuator board found");
+    let mut imu = open_imu().map_err(|(port, e)| StartupError::Imu {
+        port,
+        problem: e.to_string(),
+    })?;
+    if let Some(info) = imu.info() {
+        tracing::info!(?info, "IMU measuring");
+    }
+    torque(&mut bus, &ids, true).map_err(|e| StartupError::Bus {
+        port: port.clone(),
+        problem: format!("torque on: {e}"),
+    })?;
+    if options.home_actuators {
+        board
+            .home(&mut bus, ChannelSet::ALL)
+            .map_err(|e| board_err(format!("homing: {e}")))?;
+        let mut scratch: Vec<ImuSample> = Vec::with_capacity(256);
+        let mut waited_s = 0.0;
+        loop {
+            let status = board
+                .read_status(&mut bus)
+                .map_err(|e| board_err(format!("homing: {e}")))?;
+            if let Some(c) = status.stuck().iter().next() {
+                return Err(board_err(format!("actuator {} stuck while homing", c.index())));
+            }
+            if status.homing().is_empty() && status.homed == ChannelSet::ALL {
+                break;
+            }
+            if waited_s > options.homing_timeout_s {
+                return Err(board_err(format!(
+                    "actuators still homing after {} s",
+                    options.homing_timeout_s
+                )));
+            }
+            wait(Duration::from_millis(100));
+            waited_s += 0.1;
+            // Keep the IMU stream drained so it is not stale afterwards.
+            scratch.clear();
+            let _ = imu.poll_samples(&mut scratch);
+        }
+        tracing::info!(waited_s, "actuators homed");
+    }
+    Ok(Devices { bus, imu, board })
+}
+
+/// Torque on or off on the servos `ids` by ONE Sync Write of Torque Enable (never a broadcast
+/// Write: address 64 is also the actuator board's Channel Enable).
+///
+/// # Errors
+/// The bus.
+pub fn torque<S: Transport>(
+    bus: &mut DynamixelBus<S>,
+    ids: &[u8; JOINT_COUNT],
+    on: bool,
+) -> Result<(), BusError> {
+    let values = ids.map(|id| (id, i64::from(on)));
+    bus.sync_write_field(&mx::TORQUE_ENABLE, &values)
+}
+
+/// Profile Velocity of every servo by one Sync Write, rpm (0 = unlimited).
+///
+/// # Errors
+/// The bus.
+pub fn set_profile_velocity<S: Transport>(
+    bus: &mut DynamixelBus<S>,
+    ids: &[u8; JOINT_COUNT],
+    rpm: f64,
+) -> Result<(), BusError> {
+    let raw = profile_velocity_raw(rpm);
+    let values = ids.map(|id| (id, raw));
+    bus.sync_write_field(&mx::PROFILE_VELOCITY, &values)
+}
+
+/// Arms (or, with 0 ms, disarms) the servos' Bus Watchdog by one Sync Write.
+///
+/// # Errors
+/// The bus.
+pub fn arm_bus_watchdog<S: Transport>(
+    bus: &mut DynamixelBus<S>,
+    ids: &[u8; JOINT_COUNT],
+    watchdog_ms: u32,
+) -> Result<(), BusError> {
+    let raw = i64::from((watchdog_ms / 20).min(127));
+    let values = ids.map(|id| (id, raw));
+    bus.sync_write_field(&mx::BUS_WATCHDOG, &values)
+}
+
+/// Moves the servos to `pose_rad` at the slow Profile Velocity already set and waits (ticking
+/// `wait` between reads) until every joint is within `tolerance_rad` or `timeout` passed.
+/// Returns whether the pose was reached.
+///
+/// # Errors
+/// A NaN angle or the bus.
+pub fn move_slowly<S: Transport, I: Transport>(
+    tick: &mut ControlTick<S, I>,
+    pose_rad: &[f64; JOINT_COUNT],
+    tolerance_rad: f64,
+    timeout: Duration,
+    wait: &mut dyn FnMut(Duration),
+) -> Result<bool, crate::control::ControlError> {
+    tick.write_goals(pose_rad)?;
+    let cal = tick.calibration().clone();
+    let goals: [f64; JOINT_COUNT] = std::array::from_fn(|i| {
+        let joint = Joint::ALL[i];
+        cal.rad_to_ticks(joint, pose_rad[i])
+            .map(|g| cal.ticks_to_rad(joint, g.ticks))
+            .unwrap_or(0.0)
+    });
+    let mut sensed = crate::control::Sensed::default();
+    let step = Duration::from_millis(20);
+    let mut waited = Duration::ZERO;
+    loop {
+        tick.sense(0.0, &mut sensed);
+        let reached = sensed.servos.iter().all(|s| s.answered)
+            && sensed
+                .record
+                .joint_position_rad
+                .iter()
+                .zip(goals.iter())
+                .all(|(q, g)| (q - g).abs() <= tolerance_rad);
+        if reached {
+            return Ok(true);
+        }
+        if waited >= timeout {
+            return Ok(false);
+        }
+        wait(step);
+        waited += step;
+    }
+}
+
+/// The calibration flow's servo access on a real bus: torque off by one Sync Write to the
+/// servo IDs (never a broadcast Write), Present Position by one Sync Read.
+pub struct BusJointReader<'a, S: Transport> {
+    /// The bus.
+    pub bus: &'a mut DynamixelBus<S>,
+    /// The servo IDs, joint order.
+    pub ids: [u8; JOINT_COUNT],
+}
+
+impl<S: Transport> crate::robot::calibrate::JointReader for BusJointReader<'_, S> {
+    type Error = BusError;
+
+    fn torque_off_all(&mut self) -> Result<(), BusError> {
+        torque(self.bus, &self.ids, false)
+    }
+
+    fn read_positions(
+        &mut self,
+        ids: &[u8; JOINT_COUNT],
+    ) -> Result<[Option<crate::robot::Ticks>; JOINT_COUNT], BusError> {
+        let reply = self.bus.sync_read(
+            mx::PRESENT_POSITION.address,
+            u16::from(mx::PRESENT_POSITION.size),
+            ids,
+        )?;
+        let out: [Option<crate::robot::Ticks>; JOINT_COUNT] = std::array::from_fn(|i| {
+            match reply.field(ids[i], &mx::PRESENT_POSITION) {
+                Some(Ok(v)) => i32::try_from(v).ok().map(crate::robot::Ticks),
+                _ => None,
+            }
+        });
+        if out.iter().all(Option::is_none) {
+            return Err(BusError::Timeout { id: ids[0] });
+        }
+        Ok(out)
+    }
+}

@@ -1,0 +1,319 @@
+//! The daemon on the simulated robot, in-process through `Service::handle` / `subscribe`, at the
+//! fastest simulated speed: start-up to the rest pose, a 30 s walk, injected faults, commanded
+//! positions within the calibrated limits, and the e-stop within one tick.
+
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use dyret::config::DaemonConfig;
+use dyret::daemon::api::{Event, FaultKind, Request, Response, RobotState, Service, StatusReport};
+use dyret::daemon::control_loop::SimSpeed;
+use dyret::daemon::Daemon;
+use dyret::robot::{Calibration, Joint, JOINT_COUNT};
+use dyret_firmware_protocol::control_table::mx;
+use dyret_sim::devices::EmulatedServo;
+use dyret_sim::world::PhysicsPlant;
+use dyret_sim::Fault;
+use proptest::prelude::*;
+
+fn start() -> Daemon {
+    Daemon::start_sim(
+        DaemonConfig::default(),
+        Calibration::nominal(),
+        SimSpeed::Max,
+        Arc::new(AtomicBool::new(false)),
+    )
+    .expect("start-up")
+}
+
+fn status(d: &Daemon) -> StatusReport {
+    match d.service().handle(Request::Status).expect("status") {
+        Response::Status(s) => *s,
+        other => panic!("{other:?}"),
+    }
+}
+
+fn wait_state(d: &Daemon, want: RobotState, wall: Duration) -> StatusReport {
+    let end = Instant::now() + wall;
+    loop {
+        let s = status(d);
+        if s.state == want {
+            return s;
+        }
+        assert!(Instant::now() < end, "state {:?} ({:?}), wanted {want:?}", s.state, s.reason);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn truth_y(d: &Daemon) -> f64 {
+    d.sim_robot()
+        .unwrap()
+        .with_plant_as::<PhysicsPlant, _>(|p| p.ground_truth().position_m[1])
+        .unwrap()
+}
+
+fn walk(d: &Daemon, duration_s: f64) -> Result<Response, dyret::daemon::api::ApiError> {
+    d.service().handle(Request::Walk {
+        complexity: 0.0,
+        genotype: None,
+        duration_s,
+    })
+}
+
+fn next_fault(rx: &mut tokio::sync::broadcast::Receiver<Event>, wall: Duration) -> (FaultKind, String, bool) {
+    let end = Instant::now() + wall;
+    while Instant::now() < end {
+        match rx.try_recv() {
+            Ok(Event::Fault {
+                fault,
+                detail,
+                evaluation_invalidated,
+                ..
+            }) => return (fault, detail, evaluation_invalidated),
+            Ok(_) => {}
+            Err(tokio::sync::broadcast::error::TryRecvError::Empty) => {
+                std::thread::sleep(Duration::from_millis(2))
+            }
+            Err(e) => panic!("{e}"),
+        }
+    }
+    panic!("no fault event");
+}
+
+#[test]
+fn start_up_rests_then_the_default_gait_walks_forward_for_30_s() {
+    let d = start();
+    let s = wait_state(&d, RobotState::Resting, Duration::from_secs(5));
+    assert_eq!(s.servos.len(), JOINT_COUNT);
+    assert!(s.servos.iter().all(|v| v.torque_on));
+    let y0 = truth_y(&d);
+    let mut events = d.service().subscribe();
+    walk(&d, 30.0).expect("walk");
+    wait_state(&d, RobotState::Walking, Duration::from_secs(2));
+    wait_state(&d, RobotState::Holding, Duration::from_secs(120));
+    let y1 = truth_y(&d);
+    let mut ended = None;
+    while let Ok(e) = events.try_recv() {
+        if let Event::WalkEnded { distance_m, reason, elapsed_s } = e {
+            ended = Some((distance_m, reason, elapsed_s));
+        }
+    }
+    let (distance, reason, elapsed) = ended.expect("walk ended event");
+    eprintln!("walked {:?} m in {elapsed:.2} s ({reason}); truth Δy {:.3}", distance, y1 - y0);
+    assert_eq!(reason, "done");
+    assert!(elapsed >= 29.9);
+    assert!(y1 - y0 > 0.15, "walked {} m", y1 - y0);
+    let s = status(&d);
+    assert!(s.timing.ticks > 3000, "{:?}", s.timing);
+    d.shutdown();
+}
+
+fn fault_then_recover(inject: impl Fn(&Daemon), clear: impl Fn(&Daemon), want: FaultKind, safe: RobotState) {
+    let d = start();
+    wait_state(&d, RobotState::Resting, Duration::from_secs(5));
+    let mut events = d.service().subscribe();
+    walk(&d, 20.0).expect("walk");
+    wait_state(&d, RobotState::Walking, Duration::from_secs(2));
+    std::thread::sleep(Duration::from_millis(100));
+    inject(&d);
+    let (kind, detail, invalidated) = next_fault(&mut events, Duration::from_secs(30));
+    eprintln!("{kind:?}: {detail}");
+    assert_eq!(kind, want, "{detail}");
+    assert!(invalidated);
+    wait_state(&d, safe, Duration::from_secs(5));
+    // Still answering.
+    let _ = status(&d);
+    assert!(walk(&d, 1.0).is_err(), "walked during the fault");
+    clear(&d);
+    if safe != RobotState::Holding {
+        if safe == RobotState::CoolingDown {
+            wait_state(&d, RobotState::Idle, Duration::from_secs(60));
+        }
+        d.service().handle(Request::Rest).expect("rest");
+    }
+    // Walk again once the fault has cleared.
+    let end = Instant::now() + Duration::from_secs(20);
+    loop {
+        match walk(&d, 1.0) {
+            Ok(_) => break,
+            Err(e) => {
+                assert!(Instant::now() < end, "cannot walk again: {e:?}");
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+    }
+    wait_state(&d, RobotState::Holding, Duration::from_secs(30));
+    d.shutdown();
+}
+
+#[test]
+fn a_silent_servo_is_a_communication_fault_and_clears() {
+    fault_then_recover(
+        |d| d.sim_robot().unwrap().inject(Fault::Silence { id: 7, silent: true }).unwrap(),
+        |d| d.sim_robot().unwrap().inject(Fault::Silence { id: 7, silent: false }).unwrap(),
+        FaultKind::Communication,
+        RobotState::Holding,
+    );
+}
+
+#[test]
+fn corrupted_bytes_are_a_communication_fault_and_clear() {
+    fault_then_recover(
+        |d| {
+            d.sim_robot()
+                .unwrap()
+                .inject(Fault::RandomReplyCorruption {
+                    id: Some(3),
+                    seed: 7,
+                    drop_probability: 0.0,
+                    flip_probability: 0.5,
+                })
+                .unwrap()
+        },
+        |d| d.sim_robot().unwrap().clear_faults(),
+        FaultKind::Communication,
+        RobotState::Holding,
+    );
+}
+
+#[test]
+fn a_stalled_imu_is_a_stale_imu_fault_and_clears() {
+    fault_then_recover(
+        |d| {
+            d.sim_robot()
+                .unwrap()
+                .inject(Fault::StallImu { duration: Duration::from_secs(1) })
+                .unwrap()
+        },
+        |_| {},
+        FaultKind::ImuStale,
+        RobotState::Holding,
+    );
+}
+
+#[test]
+fn overheating_cools_down_with_torque_off_then_walks_again() {
+    fault_then_recover(
+        |d| {
+            d.sim_robot()
+                .unwrap()
+                .with_plant_as::<PhysicsPlant, _>(|p| p.set_temperature(4, 72.0))
+                .unwrap()
+        },
+        |_| {},
+        FaultKind::Overheated,
+        RobotState::CoolingDown,
+    );
+}
+
+#[test]
+fn a_hardware_alert_holds_and_the_daemon_keeps_answering() {
+    let d = start();
+    wait_state(&d, RobotState::Resting, Duration::from_secs(5));
+    let mut events = d.service().subscribe();
+    walk(&d, 20.0).expect("walk");
+    wait_state(&d, RobotState::Walking, Duration::from_secs(2));
+    d.sim_robot().unwrap().inject(Fault::HardwareAlert { id: 5, bits: 0x20 }).unwrap();
+    let (kind, detail, invalidated) = next_fault(&mut events, Duration::from_secs(10));
+    assert_eq!(kind, FaultKind::HardwareAlert, "{detail}");
+    assert!(detail.contains("servo 5"), "{detail}");
+    assert!(invalidated);
+    let s = wait_state(&d, RobotState::Holding, Duration::from_secs(5));
+    assert_eq!(s.servos[5].hardware_error, 0x20);
+    assert!(walk(&d, 1.0).is_err());
+    d.shutdown();
+}
+
+#[test]
+fn a_stuck_actuator_is_a_fault() {
+    let d = start();
+    wait_state(&d, RobotState::Resting, Duration::from_secs(5));
+    let mut events = d.service().subscribe();
+    d.sim_robot()
+        .unwrap()
+        .with_plant_as::<PhysicsPlant, _>(|p| p.jam_actuator(0, true))
+        .unwrap();
+    d.service()
+        .command(dyret::daemon::control_loop::Command::SetLegLengths([10.0; 8]))
+        .expect("lengths");
+    let (kind, detail, _) = next_fault(&mut events, Duration::from_secs(30));
+    assert_eq!(kind, FaultKind::StuckActuator, "{detail}");
+    let _ = status(&d);
+    d.shutdown();
+}
+
+fn servo_torque_and_goal(d: &Daemon, id: u8) -> (u8, i64) {
+    d.sim_robot()
+        .unwrap()
+        .with_device::<EmulatedServo, _>(id, |s| {
+            let m = s.memory();
+            let a = usize::from(mx::GOAL_POSITION.address);
+            (
+                m[usize::from(mx::TORQUE_ENABLE.address)],
+                i64::from(i32::from_le_bytes([m[a], m[a + 1], m[a + 2], m[a + 3]])),
+            )
+        })
+        .unwrap()
+}
+
+#[test]
+fn the_estop_takes_effect_within_one_tick() {
+    let d = start();
+    wait_state(&d, RobotState::Resting, Duration::from_secs(5));
+    let mut events = d.service().subscribe();
+    walk(&d, 20.0).expect("walk");
+    std::thread::sleep(Duration::from_millis(50));
+    d.service().handle(Request::Estop).expect("estop");
+    for id in 0..12 {
+        assert_eq!(servo_torque_and_goal(&d, id).0, 0, "servo {id} torque still on");
+    }
+    let mut seen = false;
+    while let Ok(e) = events.try_recv() {
+        if let Event::Estop { requested_tick, effective_tick, source } = e {
+            assert_eq!(source, "socket");
+            assert!(effective_tick >= requested_tick && effective_tick - requested_tick <= 1);
+            seen = true;
+        }
+    }
+    assert!(seen);
+    assert!(status(&d).estopped || wait_state(&d, RobotState::Estopped, Duration::from_secs(1)).estopped);
+    assert!(walk(&d, 1.0).is_err());
+    d.service().handle(Request::Rest).expect("rest clears the latch");
+    wait_state(&d, RobotState::Resting, Duration::from_secs(1));
+    d.shutdown();
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 32, .. ProptestConfig::default() })]
+    #[test]
+    fn commanded_positions_stay_within_the_calibrated_limits(genes in prop::collection::vec(0.0f64..=1.0, 16)) {
+        let d = start();
+        wait_state(&d, RobotState::Resting, Duration::from_secs(5));
+        let cal = Calibration::nominal();
+        d.service().handle(Request::Walk { complexity: 1.0, genotype: Some(genes), duration_s: 2.0 }).unwrap();
+        let end = Instant::now() + Duration::from_secs(30);
+        loop {
+            for id in 0..12u8 {
+                let (_, g) = servo_torque_and_goal(&d, id);
+                let (lo, hi) = cal.limits_ticks(Joint::ALL[usize::from(id)]);
+                prop_assert!(i64::from(lo.0) <= g && g <= i64::from(hi.0), "servo {id}: {g} outside {lo:?}..{hi:?}");
+            }
+            let s = status(&d);
+            if s.state != RobotState::Walking || Instant::now() > end { break; }
+        }
+        d.shutdown();
+    }
+}
+
+#[test]
+fn the_calibration_reader_works_on_the_simulated_bus() {
+    use dyret::robot::calibrate::JointReader;
+    let robot = dyret_sim::SimRobot::dyret();
+    let mut bus = dyret::dynamixel::DynamixelBus::new(robot.servo_port(), Default::default());
+    let ids: [u8; JOINT_COUNT] = std::array::from_fn(|i| i as u8);
+    let mut reader = dyret::daemon::startup::BusJointReader { bus: &mut bus, ids };
+    reader.torque_off_all().unwrap();
+    let p = reader.read_positions(&ids).unwrap();
+    assert!(p.iter().all(Option::is_some), "{p:?}");
+}
