@@ -36,7 +36,12 @@ fn main() -> anyhow::Result<()> {
     }
     let mut config = DaemonConfig::default();
     config.control.loop_rate_hz = rate;
-    let d = Daemon::start_sim(config, Calibration::nominal(), speed, Arc::new(AtomicBool::new(false)))?;
+    let d = Daemon::start_sim(
+        config,
+        Calibration::nominal(),
+        speed,
+        Arc::new(AtomicBool::new(false)),
+    )?;
     let service = d.service();
     let status = || match service.handle(Request::Status) {
         Ok(Response::Status(s)) => Ok(*s),
@@ -46,7 +51,11 @@ fn main() -> anyhow::Result<()> {
     let wall = Instant::now();
     if walk {
         service
-            .handle(Request::Walk { complexity: 0.0, genotype: None, duration_s: seconds + 5.0 })
+            .handle(Request::Walk {
+                complexity: 0.0,
+                genotype: None,
+                duration_s: seconds + 5.0,
+            })
             .map_err(|e| anyhow::anyhow!("{e}"))?;
     }
     std::thread::sleep(Duration::from_secs_f64(seconds));

@@ -41,7 +41,12 @@ fn wait_state(d: &Daemon, want: RobotState, wall: Duration) -> StatusReport {
         if s.state == want {
             return s;
         }
-        assert!(Instant::now() < end, "state {:?} ({:?}), wanted {want:?}", s.state, s.reason);
+        assert!(
+            Instant::now() < end,
+            "state {:?} ({:?}), wanted {want:?}",
+            s.state,
+            s.reason
+        );
         std::thread::sleep(Duration::from_millis(5));
     }
 }
@@ -61,7 +66,10 @@ fn walk(d: &Daemon, duration_s: f64) -> Result<Response, dyret::daemon::api::Api
     })
 }
 
-fn next_fault(rx: &mut tokio::sync::broadcast::Receiver<Event>, wall: Duration) -> (FaultKind, String, bool) {
+fn next_fault(
+    rx: &mut tokio::sync::broadcast::Receiver<Event>,
+    wall: Duration,
+) -> (FaultKind, String, bool) {
     let end = Instant::now() + wall;
     while Instant::now() < end {
         match rx.try_recv() {
@@ -95,12 +103,21 @@ fn start_up_rests_then_the_default_gait_walks_forward_for_30_s() {
     let y1 = truth_y(&d);
     let mut ended = None;
     while let Ok(e) = events.try_recv() {
-        if let Event::WalkEnded { distance_m, reason, elapsed_s } = e {
+        if let Event::WalkEnded {
+            distance_m,
+            reason,
+            elapsed_s,
+        } = e
+        {
             ended = Some((distance_m, reason, elapsed_s));
         }
     }
     let (distance, reason, elapsed) = ended.expect("walk ended event");
-    eprintln!("walked {:?} m in {elapsed:.2} s ({reason}); truth Δy {:.3}", distance, y1 - y0);
+    eprintln!(
+        "walked {:?} m in {elapsed:.2} s ({reason}); truth Δy {:.3}",
+        distance,
+        y1 - y0
+    );
     assert_eq!(reason, "done");
     assert!(elapsed >= 29.9);
     assert!(y1 - y0 > 0.15, "walked {} m", y1 - y0);
@@ -109,7 +126,12 @@ fn start_up_rests_then_the_default_gait_walks_forward_for_30_s() {
     d.shutdown();
 }
 
-fn fault_then_recover(inject: impl Fn(&Daemon), clear: impl Fn(&Daemon), want: FaultKind, safe: RobotState) {
+fn fault_then_recover(
+    inject: impl Fn(&Daemon),
+    clear: impl Fn(&Daemon),
+    want: FaultKind,
+    safe: RobotState,
+) {
     let d = start();
     wait_state(&d, RobotState::Resting, Duration::from_secs(5));
     let mut events = d.service().subscribe();
@@ -125,11 +147,11 @@ fn fault_then_recover(inject: impl Fn(&Daemon), clear: impl Fn(&Daemon), want: F
     // Still answering.
     let _ = status(&d);
     assert!(walk(&d, 1.0).is_err(), "walked during the fault");
+    if safe == RobotState::CoolingDown {
+        wait_state(&d, RobotState::Idle, Duration::from_secs(60));
+    }
     clear(&d);
     if safe != RobotState::Holding {
-        if safe == RobotState::CoolingDown {
-            wait_state(&d, RobotState::Idle, Duration::from_secs(60));
-        }
         d.service().handle(Request::Rest).expect("rest");
     }
     // Walk again once the fault has cleared.
@@ -150,8 +172,24 @@ fn fault_then_recover(inject: impl Fn(&Daemon), clear: impl Fn(&Daemon), want: F
 #[test]
 fn a_silent_servo_is_a_communication_fault_and_clears() {
     fault_then_recover(
-        |d| d.sim_robot().unwrap().inject(Fault::Silence { id: 7, silent: true }).unwrap(),
-        |d| d.sim_robot().unwrap().inject(Fault::Silence { id: 7, silent: false }).unwrap(),
+        |d| {
+            d.sim_robot()
+                .unwrap()
+                .inject(Fault::Silence {
+                    id: 7,
+                    silent: true,
+                })
+                .unwrap()
+        },
+        |d| {
+            d.sim_robot()
+                .unwrap()
+                .inject(Fault::Silence {
+                    id: 7,
+                    silent: false,
+                })
+                .unwrap()
+        },
         FaultKind::Communication,
         RobotState::Holding,
     );
@@ -183,7 +221,9 @@ fn a_stalled_imu_is_a_stale_imu_fault_and_clears() {
         |d| {
             d.sim_robot()
                 .unwrap()
-                .inject(Fault::StallImu { duration: Duration::from_secs(1) })
+                .inject(Fault::StallImu {
+                    duration: Duration::from_secs(1),
+                })
                 .unwrap()
         },
         |_| {},
@@ -201,7 +241,13 @@ fn overheating_cools_down_with_torque_off_then_walks_again() {
                 .with_plant_as::<PhysicsPlant, _>(|p| p.set_temperature(4, 72.0))
                 .unwrap()
         },
-        |_| {},
+        // With torque off the robot sank to the ground: the operator stands it up again.
+        |d| {
+            d.sim_robot()
+                .unwrap()
+                .with_plant_as::<PhysicsPlant, _>(|p| p.reset())
+                .unwrap()
+        },
         FaultKind::Overheated,
         RobotState::CoolingDown,
     );
@@ -214,7 +260,10 @@ fn a_hardware_alert_holds_and_the_daemon_keeps_answering() {
     let mut events = d.service().subscribe();
     walk(&d, 20.0).expect("walk");
     wait_state(&d, RobotState::Walking, Duration::from_secs(2));
-    d.sim_robot().unwrap().inject(Fault::HardwareAlert { id: 5, bits: 0x20 }).unwrap();
+    d.sim_robot()
+        .unwrap()
+        .inject(Fault::HardwareAlert { id: 5, bits: 0x20 })
+        .unwrap();
     let (kind, detail, invalidated) = next_fault(&mut events, Duration::from_secs(10));
     assert_eq!(kind, FaultKind::HardwareAlert, "{detail}");
     assert!(detail.contains("servo 5"), "{detail}");
@@ -235,7 +284,9 @@ fn a_stuck_actuator_is_a_fault() {
         .with_plant_as::<PhysicsPlant, _>(|p| p.jam_actuator(0, true))
         .unwrap();
     d.service()
-        .command(dyret::daemon::control_loop::Command::SetLegLengths([10.0; 8]))
+        .command(dyret::daemon::control_loop::Command::SetLegLengths(
+            [10.0; 8],
+        ))
         .expect("lengths");
     let (kind, detail, _) = next_fault(&mut events, Duration::from_secs(30));
     assert_eq!(kind, FaultKind::StuckActuator, "{detail}");
@@ -266,20 +317,34 @@ fn the_estop_takes_effect_within_one_tick() {
     std::thread::sleep(Duration::from_millis(50));
     d.service().handle(Request::Estop).expect("estop");
     for id in 0..12 {
-        assert_eq!(servo_torque_and_goal(&d, id).0, 0, "servo {id} torque still on");
+        assert_eq!(
+            servo_torque_and_goal(&d, id).0,
+            0,
+            "servo {id} torque still on"
+        );
     }
     let mut seen = false;
     while let Ok(e) = events.try_recv() {
-        if let Event::Estop { requested_tick, effective_tick, source } = e {
+        if let Event::Estop {
+            requested_tick,
+            effective_tick,
+            source,
+        } = e
+        {
             assert_eq!(source, "socket");
             assert!(effective_tick >= requested_tick && effective_tick - requested_tick <= 1);
             seen = true;
         }
     }
     assert!(seen);
-    assert!(status(&d).estopped || wait_state(&d, RobotState::Estopped, Duration::from_secs(1)).estopped);
+    assert!(
+        status(&d).estopped
+            || wait_state(&d, RobotState::Estopped, Duration::from_secs(1)).estopped
+    );
     assert!(walk(&d, 1.0).is_err());
-    d.service().handle(Request::Rest).expect("rest clears the latch");
+    d.service()
+        .handle(Request::Rest)
+        .expect("rest clears the latch");
     wait_state(&d, RobotState::Resting, Duration::from_secs(1));
     d.shutdown();
 }

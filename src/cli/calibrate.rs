@@ -42,7 +42,8 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     let port = config.servo_bus.port.display().to_string();
     let transport = dyret::transport::serial::SerialTransport::open(&port, config.servo_bus.baud)
         .map_err(|e| anyhow::anyhow!("servo bus {port}: {e}"))?;
-    let mut bus = dyret::dynamixel::DynamixelBus::new(transport, dyret::dynamixel::BusConfig::default());
+    let mut bus =
+        dyret::dynamixel::DynamixelBus::new(transport, dyret::dynamixel::BusConfig::default());
     let mut reader = dyret::daemon::startup::BusJointReader {
         bus: &mut bus,
         ids: base.servo_ids(),
@@ -50,7 +51,8 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     let stdin = std::io::stdin();
     let mut input = stdin.lock();
     let mut out = std::io::stdout();
-    let outcome = dyret::robot::calibrate::run(&mut reader, &base, &args.output, &mut input, &mut out)?;
+    let outcome =
+        dyret::robot::calibrate::run(&mut reader, &base, &args.output, &mut input, &mut out)?;
     println!("{outcome:?}");
     Ok(())
 }

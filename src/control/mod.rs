@@ -354,9 +354,8 @@ impl<S: Transport, I: Transport> ControlTick<S, I> {
                     };
                     let Some(data) = data else { continue };
                     let at = mx::STATE_BLOCK_ADDRESS;
-                    let get = |f: &dyret_firmware_protocol::control_table::Field| {
-                        f.decode_in(at, data)
-                    };
+                    let get =
+                        |f: &dyret_firmware_protocol::control_table::Field| f.decode_in(at, data);
                     let (Some(position), Some(current), Some(voltage), Some(temperature)) = (
                         get(&mx::PRESENT_POSITION),
                         get(&mx::PRESENT_CURRENT),
@@ -369,8 +368,9 @@ impl<S: Transport, I: Transport> ControlTick<S, I> {
                     s.answered = true;
                     s.position_ticks = Ticks(i32::try_from(position).unwrap_or(i32::MAX));
                     s.voltage_v = voltage as f64 * 0.1;
-                    sensed.record.joint_position_rad[i] =
-                        self.calibration.ticks_to_rad(Joint::ALL[i], s.position_ticks);
+                    sensed.record.joint_position_rad[i] = self
+                        .calibration
+                        .ticks_to_rad(Joint::ALL[i], s.position_ticks);
                     sensed.record.joint_current_a[i] = current as f64 * CURRENT_A_PER_RAW;
                     sensed.record.joint_temperature_c[i] = temperature as f64;
                 }
@@ -461,8 +461,9 @@ impl<S: Transport, I: Transport> ControlTick<S, I> {
 
     /// The goals of the last Sync Write, ticks (joint order).
     pub fn last_goal_ticks(&self) -> [Ticks; JOINT_COUNT] {
-        self.goals
-            .map(|(_, t)| Ticks(i32::try_from(t).unwrap_or(crate::robot::calibration::NOMINAL_ZERO_TICKS)))
+        self.goals.map(|(_, t)| {
+            Ticks(i32::try_from(t).unwrap_or(crate::robot::calibration::NOMINAL_ZERO_TICKS))
+        })
     }
 }
 

@@ -29,10 +29,10 @@ use dyret_sim::{SimConfig, SimPort, SimRobot};
 
 use super::{Clock, ControlError, ControlTick, SafetyLimits, SimClock};
 use crate::actuators::{ActuatorBoard, ActuatorError};
+use crate::daemon::startup::{bring_up, StartupError, StartupOptions};
 use crate::dynamixel::{BusConfig, BusError, DeviceModel, DynamixelBus};
 use crate::gait::{Complexity, Gait, GaitError, Genotype, LegExtensions};
 use crate::imu::{ImuError, Mti30, MtiOptions};
-use crate::daemon::startup::{bring_up, StartupError, StartupOptions};
 use crate::robot::{Calibration, Joint, JOINT_COUNT};
 use crate::supervisor::{EvalFault, EvalSpec, EvaluationOutcome, Evaluator};
 

@@ -495,7 +495,9 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             Command::SetLegLengths(mm) => {
                 self.board
                     .set_lengths_mm(&mut self.tick.bus, &mm)
-                    .map_err(|e| ApiError::new(ErrorKind::Failed, format!("actuator board: {e}")))?;
+                    .map_err(|e| {
+                        ApiError::new(ErrorKind::Failed, format!("actuator board: {e}"))
+                    })?;
                 self.lengths_moving = true;
                 Ok(now)
             }

@@ -215,9 +215,10 @@ impl Daemon {
         speed: SimSpeed,
         estop_signal: Arc<AtomicBool>,
     ) -> Result<Self, DaemonError> {
-        let plant =
-            PhysicsPlant::dyret(WorldConfig::default()).map_err(|e| DaemonError::Sim(e.to_string()))?;
-        let (robot, mti) = SimRobot::dyret_with_mti(plant, SimConfig::default(), MtiConfig::default());
+        let plant = PhysicsPlant::dyret(WorldConfig::default())
+            .map_err(|e| DaemonError::Sim(e.to_string()))?;
+        let (robot, mti) =
+            SimRobot::dyret_with_mti(plant, SimConfig::default(), MtiConfig::default());
         let p = parts("sim", &config, estop_signal);
         let (ready_tx, ready) = sync_channel(1);
         let r = robot.clone();

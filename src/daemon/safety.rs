@@ -115,8 +115,8 @@ impl Safety {
         } else {
             self.comm_failures = 0;
         }
-        let comm = (self.comm_failures >= self.limits.max_consecutive_comm_failures.max(1))
-            .then(|| {
+        let comm =
+            (self.comm_failures >= self.limits.max_consecutive_comm_failures.max(1)).then(|| {
                 let what = sensed.bus_error.clone().unwrap_or_else(|| {
                     let (i, s) = sensed
                         .servos
@@ -135,14 +135,19 @@ impl Safety {
             });
         self.set(FaultKind::Communication, comm, out);
         // Hardware alerts.
-        let alert = sensed.servos.iter().enumerate().find(|(_, s)| s.alert).map(|(i, s)| {
-            format!(
-                "servo {} ({}): hardware alert, Hardware Error Status 0x{:02X}",
-                self.ids[i],
-                Joint::ALL[i],
-                s.hardware_error
-            )
-        });
+        let alert = sensed
+            .servos
+            .iter()
+            .enumerate()
+            .find(|(_, s)| s.alert)
+            .map(|(i, s)| {
+                format!(
+                    "servo {} ({}): hardware alert, Hardware Error Status 0x{:02X}",
+                    self.ids[i],
+                    Joint::ALL[i],
+                    s.hardware_error
+                )
+            });
         self.set(FaultKind::HardwareAlert, alert, out);
         // Temperature and voltage, from the servos that answered.
         let mut hot = None;
@@ -193,8 +198,12 @@ impl Safety {
         }
         let age_s = now_s - self.last_imu_s.unwrap_or(now_s);
         let stale_s = f64::from(self.limits.imu_stale_timeout_ms) / 1e3;
-        let stale = (age_s > stale_s)
-            .then(|| format!("no IMU sample for {:.0} ms (limit {stale_s:.3} s)", age_s * 1e3));
+        let stale = (age_s > stale_s).then(|| {
+            format!(
+                "no IMU sample for {:.0} ms (limit {stale_s:.3} s)",
+                age_s * 1e3
+            )
+        });
         self.set(FaultKind::ImuStale, stale, out);
         // A fall.
         let limit_rad = self.limits.tilt_limit_deg.to_radians();
@@ -249,8 +258,10 @@ mod tests {
     use crate::config::DaemonConfig;
 
     fn healthy() -> Sensed {
-        let mut s = Sensed::default();
-        s.imu_samples = 1;
+        let mut s = Sensed {
+            imu_samples: 1,
+            ..Sensed::default()
+        };
         for (i, r) in s.servos.iter_mut().enumerate() {
             r.answered = true;
             r.voltage_v = 12.0;
@@ -288,7 +299,9 @@ mod tests {
             s.check(t as f64 * 0.01, &bad, &mut out);
         }
         assert_eq!(out.len(), 1, "{out:?}");
-        assert!(matches!(&out[0], Finding::Fault { kind: FaultKind::Communication, detail } if detail.contains("servo 7")));
+        assert!(
+            matches!(&out[0], Finding::Fault { kind: FaultKind::Communication, detail } if detail.contains("servo 7"))
+        );
         // Reported once while it lasts.
         s.check(0.11, &bad, &mut out);
         assert_eq!(out.len(), 1);
@@ -310,7 +323,13 @@ mod tests {
         let mut hot = healthy();
         hot.record.joint_temperature_c[4] = 71.0;
         s.check(0.02, &hot, &mut out);
-        assert!(matches!(&out[1], Finding::Fault { kind: FaultKind::Overheated, .. }));
+        assert!(matches!(
+            &out[1],
+            Finding::Fault {
+                kind: FaultKind::Overheated,
+                ..
+            }
+        ));
         assert!(!s.cooled(&warm));
         assert!(s.is_active(FaultKind::Overheated));
         assert!(s.cooled(&healthy()));
@@ -324,16 +343,34 @@ mod tests {
         let mut low = healthy();
         low.servos[0].voltage_v = 10.0;
         s.check(0.0, &low, &mut out);
-        assert!(matches!(&out[0], Finding::Fault { kind: FaultKind::Voltage, .. }));
+        assert!(matches!(
+            &out[0],
+            Finding::Fault {
+                kind: FaultKind::Voltage,
+                ..
+            }
+        ));
         let mut quiet = healthy();
         quiet.imu_samples = 0;
         s.check(0.05, &quiet, &mut out);
         assert_eq!(out.len(), 1);
         s.check(0.2, &quiet, &mut out);
-        assert!(matches!(&out[1], Finding::Fault { kind: FaultKind::ImuStale, .. }));
+        assert!(matches!(
+            &out[1],
+            Finding::Fault {
+                kind: FaultKind::ImuStale,
+                ..
+            }
+        ));
         let mut tipped = healthy();
         tipped.tilt_rad = 1.0;
         s.check(0.21, &tipped, &mut out);
-        assert!(matches!(&out[2], Finding::Fault { kind: FaultKind::Fall, .. }));
+        assert!(matches!(
+            &out[2],
+            Finding::Fault {
+                kind: FaultKind::Fall,
+                ..
+            }
+        ));
     }
 }

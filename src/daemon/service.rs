@@ -138,7 +138,9 @@ impl Service for DaemonService {
             } => {
                 let bad = |m: String| ApiError::new(ErrorKind::InvalidArgument, m);
                 if !(duration_s > 0.0 && duration_s <= 600.0) {
-                    return Err(bad(format!("duration_s {duration_s}: expected more than 0, at most 600")));
+                    return Err(bad(format!(
+                        "duration_s {duration_s}: expected more than 0, at most 600"
+                    )));
                 }
                 let c = Complexity::new(complexity).map_err(|e| bad(e.to_string()))?;
                 let genes = genotype.unwrap_or_else(|| vec![0.5; crate::gait::params::GAIT_GENES]);

@@ -178,7 +178,8 @@ pub fn bring_up<S: Transport, I: Transport>(
             }
         }
         let Some(info) = info else {
-            let problem = last.map_or_else(|| "no reply to ping".into(), |e| problem_of(&e, "ping"));
+            let problem =
+                last.map_or_else(|| "no reply to ping".into(), |e| problem_of(&e, "ping"));
             return Err(servo_err(problem));
         };
         let expected = expected_model(joint);
@@ -253,7 +254,10 @@ pub fn bring_up<S: Transport, I: Transport>(
                 .read_status(&mut bus)
                 .map_err(|e| board_err(format!("homing: {e}")))?;
             if let Some(c) = status.stuck().iter().next() {
-                return Err(board_err(format!("actuator {} stuck while homing", c.index())));
+                return Err(board_err(format!(
+                    "actuator {} stuck while homing",
+                    c.index()
+                )));
             }
             if status.homing().is_empty() && status.homed == ChannelSet::ALL {
                 break;
@@ -386,12 +390,11 @@ impl<S: Transport> crate::robot::calibrate::JointReader for BusJointReader<'_, S
             u16::from(mx::PRESENT_POSITION.size),
             ids,
         )?;
-        let out: [Option<crate::robot::Ticks>; JOINT_COUNT] = std::array::from_fn(|i| {
-            match reply.field(ids[i], &mx::PRESENT_POSITION) {
+        let out: [Option<crate::robot::Ticks>; JOINT_COUNT] =
+            std::array::from_fn(|i| match reply.field(ids[i], &mx::PRESENT_POSITION) {
                 Some(Ok(v)) => i32::try_from(v).ok().map(crate::robot::Ticks),
                 _ => None,
-            }
-        });
+            });
         if out.iter().all(Option::is_none) {
             return Err(BusError::Timeout { id: ids[0] });
         }

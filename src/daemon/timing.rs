@@ -111,7 +111,11 @@ mod tests {
         let r = t.report();
         assert_eq!(r.ticks, 100);
         assert!((r.period_mean_ms - 10.0).abs() < 1e-9);
-        assert!((r.jitter_p50_us - 50.0).abs() < 10.0 + 1e-9, "{}", r.jitter_p50_us);
+        assert!(
+            (r.jitter_p50_us - 50.0).abs() < 10.0 + 1e-9,
+            "{}",
+            r.jitter_p50_us
+        );
         assert!(r.jitter_p99_us <= 60.0);
         assert!((r.jitter_max_us - 8000.0).abs() < 1e-6);
         assert_eq!(r.overruns, 1);

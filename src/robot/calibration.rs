@@ -46,7 +46,9 @@ pub const FEMUR_STROKE_MM: f64 = 50.0;
 pub const TIBIA_STROKE_MM: f64 = 95.0;
 
 /// A servo position in raw ticks (0.088° each).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, PartialOrd, Ord, Hash, Serialize, Deserialize,
+)]
 pub struct Ticks(pub i32);
 
 impl fmt::Display for Ticks {
