@@ -36,6 +36,20 @@ enum Command {
     Experiments(cli::evolve::ExperimentsArgs),
     /// Show one experiment.
     Experiment(cli::evolve::ExperimentArgs),
+    /// Show the daemon's state, loop timing, servos, IMU, warnings and any prompt.
+    Status(cli::control::StatusArgs),
+    /// Emergency stop: torque off on every servo (latched until `torque on` or `rest`).
+    Estop(cli::control::SimpleArgs),
+    /// Torque on or off on every servo.
+    Torque(cli::control::TorqueArgs),
+    /// Move slowly to the rest pose and hold it.
+    Rest(cli::control::SimpleArgs),
+    /// Walk a gait for a time, then hold the last pose.
+    Walk(cli::control::WalkArgs),
+    /// Stop walking and hold the present pose.
+    Stop(cli::control::SimpleArgs),
+    /// Print the daemon's events as JSON lines.
+    Events(cli::control::EventsArgs),
     /// Run or resume an experiment on a deterministic fake robot (for the kill -9 test).
     #[command(name = "__fake-experiment", hide = true)]
     FakeExperiment(cli::fake_experiment::FakeExperimentArgs),
@@ -57,6 +71,13 @@ fn main() -> anyhow::Result<()> {
         Command::Evolve(args) => cli::evolve::run(&args),
         Command::Experiments(args) => cli::evolve::run_list(&args),
         Command::Experiment(args) => cli::evolve::run_experiment(&args),
+        Command::Status(args) => cli::control::run_status(&args),
+        Command::Estop(args) => cli::control::run_estop(&args),
+        Command::Torque(args) => cli::control::run_torque(&args),
+        Command::Rest(args) => cli::control::run_rest(&args),
+        Command::Walk(args) => cli::control::run_walk(&args),
+        Command::Stop(args) => cli::control::run_stop(&args),
+        Command::Events(args) => cli::control::run_events(&args),
         Command::FakeExperiment(args) => cli::fake_experiment::run(&args),
     }
 }

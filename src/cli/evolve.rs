@@ -5,17 +5,28 @@
 //! ([`SimEvaluator`]), as fast as the CPU allows, resets confirmed automatically. The journal is
 //! written with [`Durability::ProcessCrash`] (an fsync per line would cost more than an
 //! evaluation); a killed run resumes all the same when the command is run again with the same
-//! arguments. Without `--sim` the experiment would be submitted to the daemon's socket, which does
-//! not exist yet: the command says so.
+//! arguments.
+//!
+//! With `--socket PATH` (the default without `--sim`) the experiment is submitted to the daemon,
+//! which runs it on its robot; this command subscribes to the daemon's events, walks the operator
+//! through every prompt (reset the robot, keep or retry a result, enter the distance walked…)
+//! with a progress bar, and prints the same result as `--sim` when the experiment ends. Stopping
+//! the command leaves the experiment waiting in the daemon; the same command follows it again.
 
+use std::io::{BufRead, IsTerminal as _, Write};
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context as _};
 use dyret::control::sim_evaluator::{SimEvaluator, SimEvaluatorConfig};
+use dyret::config::DaemonConfig;
+use dyret::daemon::api::{ErrorKind, Event, Prompt, PromptKind, Request, Response};
+use dyret::daemon::client::{Client, ClientError};
+use dyret::evolution::PAPER_REFERENCE;
 use dyret::supervisor::{
     list_experiments, show_experiment, AutomaticOperator, Context, Durability, ExperimentConfig,
-    ExperimentView, Operator, OperatorAction, RunEnd, Summary, SummaryMember, Supervisor, Verdict,
+    ExperimentView, Operator, OperatorAction, PositionSource, RunEnd, Summary, SummaryMember,
+    Supervisor, Verdict,
 };
 
 /// Arguments of `dyret evolve`.
@@ -46,15 +57,31 @@ pub struct EvolveArgs {
     /// Run on the simulated robot in this process (no daemon needed).
     #[arg(long)]
     pub sim: bool,
-    /// The daemon's control socket (not available yet).
-    #[arg(long, conflicts_with = "sim")]
+    /// Submit the experiment to the daemon at this control socket (the default without --sim:
+    /// /run/dyret/dyret.sock) and walk the operator through its prompts.
+    #[arg(long, conflicts_with = "sim", value_name = "PATH")]
     pub socket: Option<PathBuf>,
+    /// Where the distance walked comes from (with the daemon; --sim always uses the simulator's
+    /// ground truth).
+    #[arg(long, value_enum, default_value_t = PositionArg::SimGroundTruth, conflicts_with = "sim")]
+    pub position_source: PositionArg,
     /// Evaluation timeout, s (the paper's 10 s; shorter for quick tests).
     #[arg(long, default_value_t = 10.0, hide = true)]
     pub timeout_s: f64,
     /// Print the summary as JSON on stdout instead of the table.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `--position-source`.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PositionArg {
+    /// The simulator's ground truth (a daemon running the simulated robot).
+    SimGroundTruth,
+    /// The operator measures and enters the distance after each walk.
+    Operator,
+    /// A motion capture system attached to the daemon.
+    MotionCapture,
 }
 
 /// Arguments of `dyret experiments`.
@@ -84,9 +111,9 @@ enum ExperimentCommand {
     },
 }
 
-fn default_id(args: &EvolveArgs) -> String {
+fn default_id(args: &EvolveArgs, prefix: &str) -> String {
     let mut id = format!(
-        "sim-c{}-e{}-s{}",
+        "{prefix}-c{}-e{}-s{}",
         args.complexity, args.evaluations, args.seed
     );
     if let Some(p) = args.population {
@@ -151,25 +178,25 @@ impl Progress {
     }
 }
 
-/// Runs `dyret evolve`.
-pub fn run(args: &EvolveArgs) -> anyhow::Result<()> {
-    if !args.sim {
-        bail!(
-            "the dyret daemon does not exist yet (issue 7), so there is no socket{} to submit \
-             the experiment to; run it on the simulated robot with --sim",
-            args.socket
-                .as_deref()
-                .map(|p| format!(" at {}", p.display()))
-                .unwrap_or_default()
-        );
-    }
-    let id = args.id.clone().unwrap_or_else(|| default_id(args));
+/// The experiment the flags describe.
+fn build_config(args: &EvolveArgs, prefix: &str, description: &str) -> anyhow::Result<ExperimentConfig> {
+    let id = args.id.clone().unwrap_or_else(|| default_id(args, prefix));
     let mut config = ExperimentConfig::new(&id, args.complexity, args.evaluations, args.seed);
     config.population = args.population;
     config.morphology = args.morphology;
     config.evaluation.timeout_s = args.timeout_s;
-    config.description = "dyret evolve --sim".into();
+    config.description = description.into();
     config.validate().context("the experiment's settings")?;
+    Ok(config)
+}
+
+/// Runs `dyret evolve`.
+pub fn run(args: &EvolveArgs) -> anyhow::Result<()> {
+    if !args.sim {
+        return run_socket(args);
+    }
+    let config = build_config(args, "sim", "dyret evolve --sim")?;
+    let id = config.id.clone();
     let population = config.population_size()? as u64;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -223,15 +250,41 @@ pub fn run(args: &EvolveArgs) -> anyhow::Result<()> {
 }
 
 fn print_summary(summary: &Summary, path: &Path) {
+    print_result(
+        &ResultLine {
+            id: &summary.id,
+            evaluations: summary.evaluations,
+            generations: summary.generations,
+            attempts: summary.attempts,
+            faults: summary.faults,
+            hypervolume: summary.hypervolume,
+            reference: summary.reference,
+        },
+        &summary.pareto_front,
+        path,
+    );
+}
+
+struct ResultLine<'a> {
+    id: &'a str,
+    evaluations: u64,
+    generations: u64,
+    attempts: u64,
+    faults: u64,
+    hypervolume: f64,
+    reference: [f64; 2],
+}
+
+fn print_result(r: &ResultLine<'_>, pareto_front: &[SummaryMember], path: &Path) {
     println!(
         "experiment {}: {} evaluations, {} generations ({} attempts, {} faults)",
-        summary.id, summary.evaluations, summary.generations, summary.attempts, summary.faults
+        r.id, r.evaluations, r.generations, r.attempts, r.faults
     );
     println!(
         "final hypervolume: {:.4} (reference: speed {} m/min, stability {})",
-        summary.hypervolume, summary.reference[0], summary.reference[1]
+        r.hypervolume, r.reference[0], r.reference[1]
     );
-    let mut front: Vec<&SummaryMember> = summary.pareto_front.iter().collect();
+    let mut front: Vec<&SummaryMember> = pareto_front.iter().collect();
     front.sort_by(|a, b| b.speed_m_per_min.total_cmp(&a.speed_m_per_min));
     println!("Pareto front ({} members):", front.len());
     println!("  {:>12}  {:>10}", "speed m/min", "stability");
@@ -280,5 +333,408 @@ pub fn run_experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
             println!("{}", serde_json::to_string_pretty(&view)?);
             Ok(())
         }
+    }
+}
+
+/// The key that answers `action` at a prompt (Enter: the empty line).
+fn key_of(action: OperatorAction) -> &'static str {
+    match action {
+        OperatorAction::Continue | OperatorAction::Resume => "",
+        OperatorAction::Retry => "r",
+        OperatorAction::Discard => "d",
+        OperatorAction::CoolDown => "c",
+        OperatorAction::RestartServos => "s",
+        OperatorAction::RehomeActuators => "h",
+        OperatorAction::Pause => "p",
+        OperatorAction::Abort => "a",
+    }
+}
+
+fn describe(action: OperatorAction) -> &'static str {
+    match action {
+        OperatorAction::Continue => "continue",
+        OperatorAction::Resume => "resume",
+        OperatorAction::Retry => "retry",
+        OperatorAction::Discard => "discard",
+        OperatorAction::CoolDown => "cool down",
+        OperatorAction::RestartServos => "restart servos",
+        OperatorAction::RehomeActuators => "re-home actuators",
+        OperatorAction::Pause => "pause",
+        OperatorAction::Abort => "abort",
+    }
+}
+
+/// What Enter means at `prompt`.
+fn enter_action(prompt: &Prompt) -> Option<OperatorAction> {
+    if prompt.kind == PromptKind::Paused && prompt.actions.contains(&OperatorAction::Resume) {
+        return Some(OperatorAction::Resume);
+    }
+    [OperatorAction::Continue, OperatorAction::Resume]
+        .into_iter()
+        .find(|a| prompt.actions.contains(a))
+}
+
+/// The instruction line of `prompt`, e.g. "Reset the robot to the start pose, then press Enter
+/// (r = retry, d = discard, c = cool down, p = pause, a = abort)".
+fn instruction(prompt: &Prompt) -> String {
+    let lead = if prompt.wants_distance {
+        "Measure the distance walked and type it in metres, then press Enter"
+    } else {
+        match prompt.kind {
+            PromptKind::Reset => "Reset the robot to the start pose, then press Enter",
+            PromptKind::AfterEvaluation => "Press Enter to keep the result",
+            PromptKind::Fault => "Press Enter to try again",
+            PromptKind::Paused => "Paused: press Enter to resume",
+        }
+    };
+    let enter = enter_action(prompt);
+    let keys: Vec<String> = prompt
+        .actions
+        .iter()
+        .filter(|a| Some(**a) != enter && !key_of(**a).is_empty())
+        .map(|a| format!("{} = {}", key_of(*a), describe(*a)))
+        .collect();
+    if keys.is_empty() {
+        lead.to_string()
+    } else {
+        format!("{lead} ({})", keys.join(", "))
+    }
+}
+
+/// Reads the operator's answer to `prompt` from `input`, writing the prompt and any complaint to
+/// `out`; asks again until the answer is one the prompt offers. `None` at the end of the input.
+///
+/// # Errors
+/// Reading or writing failed.
+pub fn ask_prompt<R: BufRead, W: Write>(
+    prompt: &Prompt,
+    input: &mut R,
+    out: &mut W,
+) -> std::io::Result<Option<(OperatorAction, Option<f64>)>> {
+    writeln!(
+        out,
+        "\n[{} · generation {} · candidate {} · {}/{} evaluations]",
+        prompt.experiment, prompt.generation, prompt.candidate, prompt.evaluations, prompt.budget
+    )?;
+    writeln!(out, "{}", prompt.message)?;
+    let instruction = instruction(prompt);
+    loop {
+        write!(out, "{instruction}: ")?;
+        out.flush()?;
+        let mut line = String::new();
+        if input.read_line(&mut line)? == 0 {
+            writeln!(out)?;
+            return Ok(None);
+        }
+        let answer = line.trim().to_lowercase();
+        if prompt.wants_distance {
+            if let Ok(d) = answer.parse::<f64>() {
+                if d.is_finite() && prompt.actions.contains(&OperatorAction::Continue) {
+                    return Ok(Some((OperatorAction::Continue, Some(d))));
+                }
+            }
+        }
+        let chosen = if answer.is_empty() {
+            if prompt.wants_distance {
+                None
+            } else {
+                enter_action(prompt)
+            }
+        } else {
+            prompt.actions.iter().copied().find(|a| {
+                let key = key_of(*a);
+                (!key.is_empty() && answer == key)
+                    || answer == describe(*a)
+                    || answer == dyret::daemon::operator::action_name(*a)
+            })
+        };
+        match chosen {
+            Some(OperatorAction::Continue) if prompt.wants_distance => {
+                writeln!(out, "type the distance walked in metres (e.g. 1.25)")?;
+            }
+            Some(action) => return Ok(Some((action, None))),
+            None if prompt.wants_distance => {
+                writeln!(out, "not a distance: {:?}; type metres, e.g. 1.25", line.trim())?;
+            }
+            None => writeln!(out, "not an answer here: {:?}", line.trim())?,
+        }
+    }
+}
+
+/// How long a prompt seen in `status` may wait for its own event before it is answered from the
+/// status (it was pending before this command subscribed).
+const PROMPT_EVENT_GRACE: Duration = Duration::from_millis(500);
+
+/// `dyret evolve --socket`: submits the experiment and follows it.
+fn run_socket(args: &EvolveArgs) -> anyhow::Result<()> {
+    let socket = args
+        .socket
+        .clone()
+        .unwrap_or_else(|| DaemonConfig::default().paths.socket);
+    let mut config = build_config(args, "robot", "dyret evolve --socket")?;
+    config.position_source = match args.position_source {
+        PositionArg::SimGroundTruth => PositionSource::SimGroundTruth,
+        PositionArg::Operator => PositionSource::Operator,
+        PositionArg::MotionCapture => PositionSource::MotionCapture,
+    };
+    let id = config.id.clone();
+    let mut client = Client::connect(&socket)?;
+    // Subscribe first, so that no prompt of the experiment is missed.
+    client.request(Request::Subscribe)?;
+    let view = match client.request(Request::ExperimentStart {
+        config: Box::new(config),
+    })? {
+        Response::Experiment(view) => view,
+        other => bail!("the daemon answered experiment_start with {other:?}"),
+    };
+    eprintln!(
+        "experiment {id} in {} (daemon at {}): complexity {}, {}/{} evaluations done",
+        view.dir.display(),
+        socket.display(),
+        args.complexity,
+        view.evaluations,
+        view.budget
+    );
+    // A prompt already pending (a resumed experiment waiting for the operator) has no event.
+    let mut from_status: Option<(Prompt, Instant)> = match client.request(Request::Status) {
+        Ok(Response::Status(report)) => report
+            .prompt
+            .filter(|p| p.experiment == id)
+            .map(|p| (p, Instant::now() + PROMPT_EVENT_GRACE)),
+        _ => None,
+    };
+    let bar = if std::io::stdout().is_terminal() {
+        let bar = indicatif::ProgressBar::new(view.budget);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40.cyan/blue} {pos}/{len} evaluations, {elapsed_precise} {msg}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_position(view.evaluations);
+    bar.set_message(format!("hypervolume {:.4}", view.hypervolume));
+    let stdin = std::io::stdin();
+    loop {
+        let wait = from_status.as_ref().map_or(Duration::from_secs(1), |(_, t)| {
+            t.saturating_duration_since(Instant::now())
+        });
+        let event = match client.next_event(wait) {
+            Ok(e) => e,
+            Err(ClientError::Closed) => {
+                bar.abandon();
+                bail!(
+                    "the daemon closed the connection; the experiment stays in the daemon: run \
+                     the same command again to follow it"
+                );
+            }
+            Err(e) => return Err(e.into()),
+        };
+        let prompt = match event {
+            None => match from_status.take() {
+                Some((p, t)) if Instant::now() >= t => Some(p),
+                other => {
+                    from_status = other;
+                    None
+                }
+            },
+            Some(Event::Prompt(p)) if p.experiment == id => {
+                if from_status.as_ref().is_some_and(|(q, _)| *q == p) {
+                    from_status = None;
+                }
+                Some(p)
+            }
+            Some(Event::Evaluation {
+                experiment,
+                evaluations,
+                budget,
+                hypervolume,
+                detail,
+            }) if experiment == id => {
+                bar.set_length(budget);
+                bar.set_position(evaluations);
+                bar.set_message(format!("hypervolume {hypervolume:.4}"));
+                bar.println(format!("{evaluations}/{budget}: {detail}"));
+                None
+            }
+            Some(Event::ExperimentEnded { view, reason }) if view.id == id => {
+                bar.finish_and_clear();
+                return finish_socket(args, &view, &reason);
+            }
+            Some(Event::Fault { fault, detail, .. }) => {
+                bar.println(format!("fault ({fault:?}): {detail}"));
+                None
+            }
+            Some(Event::Warning { detail }) => {
+                bar.println(format!("warning: {detail}"));
+                None
+            }
+            Some(Event::Lagged { missed }) => {
+                bar.println(format!("(missed {missed} events)"));
+                if let Ok(Response::Status(report)) = client.request(Request::Status) {
+                    from_status = report
+                        .prompt
+                        .filter(|p| p.experiment == id)
+                        .map(|p| (p, Instant::now() + PROMPT_EVENT_GRACE));
+                }
+                None
+            }
+            Some(_) => None,
+        };
+        let Some(prompt) = prompt else { continue };
+        loop {
+            let answer = bar.suspend(|| {
+                let mut input = stdin.lock();
+                ask_prompt(&prompt, &mut input, &mut std::io::stderr())
+            })?;
+            let Some((action, distance_m)) = answer else {
+                bar.abandon();
+                bail!(
+                    "stdin closed; the experiment waits at the prompt in the daemon: run the \
+                     same command again to answer it"
+                );
+            };
+            match client.request(Request::Operator { action, distance_m }) {
+                Ok(_) => break,
+                Err(ClientError::Api(e)) if e.kind == ErrorKind::InvalidArgument => {
+                    bar.println(format!("the daemon refused that: {}", e.message));
+                }
+                Err(ClientError::Api(e)) => {
+                    // Answered elsewhere (another client) or gone: follow the next prompt.
+                    bar.println(format!("not answered: {}", e.message));
+                    break;
+                }
+                Err(e) => return Err(e.into()),
+            }
+        }
+    }
+}
+
+/// Prints the end of a daemon-run experiment as `--sim` does.
+fn finish_socket(args: &EvolveArgs, view: &ExperimentView, reason: &str) -> anyhow::Result<()> {
+    let summary_path = view.dir.join("summary.json");
+    if reason != "finished" {
+        bail!(
+            "the experiment ended: {reason} ({}/{} evaluations; the same command resumes it)",
+            view.evaluations,
+            view.budget
+        );
+    }
+    // The daemon's summary.json, when this user may read it, is exactly what --sim prints.
+    let summary: Option<Summary> = std::fs::read(&summary_path)
+        .ok()
+        .and_then(|bytes| serde_json::from_slice(&bytes).ok());
+    match (summary, args.json) {
+        (Some(summary), true) => println!("{}", serde_json::to_string_pretty(&summary)?),
+        (Some(summary), false) => print_summary(&summary, &summary_path),
+        (None, true) => println!("{}", serde_json::to_string_pretty(view)?),
+        (None, false) => print_result(
+            &ResultLine {
+                id: &view.id,
+                evaluations: view.evaluations,
+                generations: view.generation,
+                attempts: view.attempts,
+                faults: view.faults,
+                hypervolume: view.hypervolume,
+                reference: PAPER_REFERENCE,
+            },
+            &view.pareto_front,
+            &summary_path,
+        ),
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn prompt(kind: PromptKind, actions: &[OperatorAction], wants_distance: bool) -> Prompt {
+        Prompt {
+            kind,
+            experiment: "exp".into(),
+            generation: 1,
+            candidate: 9,
+            evaluations: 3,
+            budget: 16,
+            message: "the message".into(),
+            actions: actions.to_vec(),
+            wants_distance,
+        }
+    }
+
+    const ALL: &[OperatorAction] = &[
+        OperatorAction::Continue,
+        OperatorAction::Retry,
+        OperatorAction::Discard,
+        OperatorAction::CoolDown,
+        OperatorAction::Pause,
+        OperatorAction::Abort,
+    ];
+
+    fn answer(p: &Prompt, script: &str) -> (Option<(OperatorAction, Option<f64>)>, String) {
+        let mut out = Vec::new();
+        let got = ask_prompt(p, &mut script.as_bytes(), &mut out).unwrap();
+        (got, String::from_utf8(out).unwrap())
+    }
+
+    #[test]
+    fn reset_prompt_reads_keys() {
+        let p = prompt(PromptKind::Reset, ALL, false);
+        let (got, out) = answer(&p, "\n");
+        assert_eq!(got, Some((OperatorAction::Continue, None)));
+        assert!(out.contains(
+            "Reset the robot to the start pose, then press Enter (r = retry, d = discard, \
+             c = cool down, p = pause, a = abort)"
+        ));
+        assert!(out.contains("the message"));
+        assert_eq!(answer(&p, "r\n").0, Some((OperatorAction::Retry, None)));
+        assert_eq!(answer(&p, " D \n").0, Some((OperatorAction::Discard, None)));
+        assert_eq!(answer(&p, "abort\n").0, Some((OperatorAction::Abort, None)));
+        assert_eq!(answer(&p, "cool down\n").0, Some((OperatorAction::CoolDown, None)));
+        // Nonsense, then a valid answer: asked again.
+        let (got, out) = answer(&p, "x\nh\np\n");
+        assert_eq!(got, Some((OperatorAction::Pause, None)));
+        assert_eq!(out.matches("not an answer here").count(), 2);
+        // End of input.
+        assert_eq!(answer(&p, "").0, None);
+        assert_eq!(answer(&p, "zz\n").0, None);
+    }
+
+    #[test]
+    fn distance_prompt_asks_for_metres() {
+        let p = prompt(
+            PromptKind::AfterEvaluation,
+            &[OperatorAction::Continue, OperatorAction::Discard],
+            true,
+        );
+        let (got, out) = answer(&p, "\nfar\n1.25\n");
+        assert_eq!(got, Some((OperatorAction::Continue, Some(1.25))));
+        assert!(out.contains("Measure the distance walked"));
+        assert!(out.contains("not a distance"));
+        assert_eq!(answer(&p, "d\n").0, Some((OperatorAction::Discard, None)));
+        assert_eq!(answer(&p, "-0.5\n").0, Some((OperatorAction::Continue, Some(-0.5))));
+    }
+
+    #[test]
+    fn paused_prompt_resumes_on_enter() {
+        let p = prompt(
+            PromptKind::Paused,
+            &[
+                OperatorAction::Resume,
+                OperatorAction::Continue,
+                OperatorAction::CoolDown,
+                OperatorAction::Abort,
+            ],
+            false,
+        );
+        let (got, out) = answer(&p, "\n");
+        assert_eq!(got, Some((OperatorAction::Resume, None)));
+        assert!(out.contains("Paused: press Enter to resume (c = cool down, a = abort)"));
+        // Retry is not offered while paused.
+        assert_eq!(answer(&p, "r\na\n").0, Some((OperatorAction::Abort, None)));
     }
 }

@@ -2,6 +2,7 @@
 
 pub mod calibrate;
 pub mod config;
+pub mod control;
 pub mod decode;
 pub mod evolve;
 pub mod fake_experiment;
