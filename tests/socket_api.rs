@@ -144,8 +144,10 @@ impl Service for FakeService {
                     format!("duration_s {duration_s} is not in (0, 600]"),
                 ))
             }
-            Request::Experiment { id } if id == "panic" => panic!("the fake service panics"),
-            Request::Experiment { id } if id == "slow" => {
+            Request::Walk { complexity, .. } if complexity == 13.0 => {
+                panic!("the fake service panics")
+            }
+            Request::Walk { complexity, .. } if complexity == 7.0 => {
                 std::thread::sleep(Duration::from_millis(300));
                 Err(ApiError::new(ErrorKind::NotFound, "slow"))
             }
@@ -369,7 +371,8 @@ fn malformed_case(rng: &mut ChaCha8Rng, n: u64) -> (Vec<u8>, ErrorKind, Option<u
                 format!("{{\"id\":{n},\"cmd\":\"walk\",\"complexity\":0.5,\"genotype\":\"abc\",\"duration_s\":1}}"),
                 format!("{{\"id\":{n},\"cmd\":\"operator\",\"action\":\"dance\"}}"),
                 format!("{{\"id\":{n},\"cmd\":\"operator\",\"action\":\"continue\",\"distance_m\":\"far\"}}"),
-                format!("{{\"id\":{n},\"cmd\":\"experiment\",\"id\":5}}"),
+                // (`experiment`'s own `id` shares its key with the envelope's: a number fails.)
+                format!("{{\"id\":{n},\"cmd\":\"experiment\"}}"),
                 format!("{{\"id\":{n},\"cmd\":\"experiment_start\",\"config\":[]}}"),
             ];
             (
@@ -695,8 +698,7 @@ fn connections_beyond_the_limit_get_an_error_line() {
 fn a_panicking_handler_fails_one_request_only() {
     let s = server();
     let mut c = Raw::connect(&s.path);
-    c.send(b"{\"id\":1,\"cmd\":\"experiment\",\"id\":\"panic\"}\n");
-    // `id` appears twice: serde takes the last for the request; the answer still comes.
+    c.send(b"{\"id\":1,\"cmd\":\"walk\",\"complexity\":13.0,\"duration_s\":1}\n");
     match c.line() {
         ServerMessage::Error { error, .. } => assert_eq!(error.kind, ErrorKind::Failed),
         other => panic!("{other:?}"),
@@ -709,7 +711,7 @@ fn a_panicking_handler_fails_one_request_only() {
 fn slow_requests_do_not_hold_up_other_connections() {
     let s = server();
     let mut slow = Raw::connect(&s.path);
-    slow.send(b"{\"cmd\":\"experiment\",\"id\":\"slow\"}\n");
+    slow.send(b"{\"cmd\":\"walk\",\"complexity\":7.0,\"duration_s\":1}\n");
     let started = Instant::now();
     Raw::connect(&s.path).status_works(1);
     assert!(started.elapsed() < Duration::from_millis(250));

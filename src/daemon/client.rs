@@ -128,10 +128,10 @@ impl Client {
     pub fn request(&mut self, request: Request) -> Result<Response, ClientError> {
         let id = self.next_id;
         self.next_id += 1;
-        let mut line = serde_json::to_string(&ClientMessage {
-            id: Some(id),
-            request,
-        })
+        // `experiment`'s own `id` field shares its JSON key with the envelope's: send that one
+        // without an envelope id and take the next answer without one.
+        let id = (!matches!(request, Request::Experiment { .. })).then_some(id);
+        let mut line = serde_json::to_string(&ClientMessage { id, request })
         .map_err(|e| ClientError::Protocol(e.to_string()))?;
         line.push('\n');
         self.writer.write_all(line.as_bytes())?;
@@ -142,11 +142,8 @@ impl Client {
             };
             match message {
                 ServerMessage::Event { event } => self.events.push_back(event),
-                ServerMessage::Response {
-                    id: Some(got),
-                    result,
-                } if got == id => return Ok(result),
-                ServerMessage::Error { id: got, error } if got == Some(id) || got.is_none() => {
+                ServerMessage::Response { id: got, result } if got == id => return Ok(result),
+                ServerMessage::Error { id: got, error } if got == id || got.is_none() => {
                     return Err(ClientError::Api(error))
                 }
                 _ => {} // an answer to an earlier request that timed out

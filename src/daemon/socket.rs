@@ -523,8 +523,9 @@ mod tests {
         ];
         assert_eq!(all.len(), KNOWN_COMMANDS.len());
         for (request, name) in all.into_iter().zip(KNOWN_COMMANDS) {
+            // Without an envelope id: `experiment`'s own `id` field shares its key.
             let text = serde_json::to_string(&ClientMessage {
-                id: Some(1),
+                id: None,
                 request: request.clone(),
             })
             .unwrap();
