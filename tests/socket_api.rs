@@ -151,6 +151,10 @@ impl Service for FakeService {
                 std::thread::sleep(Duration::from_millis(300));
                 Err(ApiError::new(ErrorKind::NotFound, "slow"))
             }
+            Request::Experiment { id } => Err(ApiError::new(
+                ErrorKind::NotFound,
+                format!("no experiment {id}"),
+            )),
             Request::ExperimentStart { config } => {
                 // Two evaluations, one reset prompt each (the test's operator answers them).
                 let v = view(&config, 0, Status::Running);
@@ -321,11 +325,7 @@ fn malformed_case(rng: &mut ChaCha8Rng, n: u64) -> (Vec<u8>, ErrorKind, Option<u
         1 => {
             let text = &valid[rng.random_range(0..valid.len())];
             let cut = rng.random_range(0..text.len());
-            (
-                text.as_bytes()[..cut].to_vec(),
-                ErrorKind::Malformed,
-                None,
-            )
+            (text.as_bytes()[..cut].to_vec(), ErrorKind::Malformed, None)
         }
         2 => {
             let texts = [
@@ -406,7 +406,12 @@ fn malformed_case(rng: &mut ChaCha8Rng, n: u64) -> (Vec<u8>, ErrorKind, Option<u
         }
         _ => {
             // Valid UTF-8 that is not JSON.
-            let texts = ["status", "{cmd: status}", "{'cmd':'status'}", "{\"cmd\":\"status\",}"];
+            let texts = [
+                "status",
+                "{cmd: status}",
+                "{'cmd':'status'}",
+                "{\"cmd\":\"status\",}",
+            ];
             (
                 texts[rng.random_range(0..texts.len())].as_bytes().to_vec(),
                 ErrorKind::Malformed,
@@ -479,7 +484,10 @@ fn oversized_line_without_newline_yet_is_answered_at_once_and_skipped() {
     exact.extend_from_slice(b"\"}\n");
     assert_eq!(exact.len(), MAX_REQUEST_BYTES + 1);
     c.send(&exact);
-    assert!(matches!(c.line(), ServerMessage::Response { id: Some(2), .. }));
+    assert!(matches!(
+        c.line(),
+        ServerMessage::Response { id: Some(2), .. }
+    ));
 }
 
 #[test]
@@ -529,7 +537,10 @@ fn stale_socket_is_replaced_and_a_live_one_refused() {
     // A second server on the same path is refused; the first keeps serving.
     match spawn_server(&path, fake.clone()) {
         Err(e @ SocketError::InUse(_)) => {
-            assert!(e.to_string().contains("another process is listening"), "{e}");
+            assert!(
+                e.to_string().contains("another process is listening"),
+                "{e}"
+            );
         }
         other => panic!("expected InUse, got {other:?}"),
     }
@@ -658,14 +669,19 @@ fn a_client_that_sends_but_never_reads_is_dropped() {
             break;
         }
     }
-    assert!(closed, "the server kept reading from a client that never reads");
+    assert!(
+        closed,
+        "the server kept reading from a client that never reads"
+    );
     Raw::connect(&s.path).status_works(5);
 }
 
 #[test]
 fn connections_beyond_the_limit_get_an_error_line() {
     let s = server();
-    let mut held: Vec<Raw> = (0..MAX_CONNECTIONS).map(|_| Raw::connect(&s.path)).collect();
+    let mut held: Vec<Raw> = (0..MAX_CONNECTIONS)
+        .map(|_| Raw::connect(&s.path))
+        .collect();
     // Every one of them is being served.
     for (i, c) in held.iter_mut().enumerate() {
         c.status_works(i as u64);
@@ -736,6 +752,15 @@ fn client_errors_name_the_socket() {
         Err(ClientError::Api(e)) => assert_eq!(e.kind, ErrorKind::InvalidArgument),
         other => panic!("{other:?}"),
     }
+    // `experiment` (its `id` is the experiment's) goes through.
+    match c.request(Request::Experiment { id: "abc".into() }) {
+        Err(ClientError::Api(e)) => assert_eq!(e.message, "no experiment abc"),
+        other => panic!("{other:?}"),
+    }
+    assert!(matches!(
+        c.request(Request::Status),
+        Ok(Response::Status(_))
+    ));
     // The wire format the client writes is the protocol's.
     let text = serde_json::to_string(&ClientMessage {
         id: Some(1),
@@ -764,7 +789,15 @@ fn cli_status_and_estop_talk_to_the_socket() {
     let out = dyret(&["status", "--socket", sock]);
     assert!(out.status.success(), "{out:?}");
     let text = String::from_utf8(out.stdout).unwrap();
-    for needle in ["resting", "at rest", "100 Hz", "FL coxa", "41.0", "12.1", "servo 1 warm"] {
+    for needle in [
+        "resting",
+        "at rest",
+        "100 Hz",
+        "FL coxa",
+        "41.0",
+        "12.1",
+        "servo 1 warm",
+    ] {
         assert!(text.contains(needle), "{needle:?} missing in\n{text}");
     }
     let out = dyret(&["estop", "--socket", sock]);
@@ -794,14 +827,23 @@ fn cli_status_and_estop_talk_to_the_socket() {
     let out = dyret(&["status", "--socket", missing.to_str().unwrap()]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("missing.sock") && err.contains("is the daemon running"), "{err}");
+    assert!(
+        err.contains("missing.sock") && err.contains("is the daemon running"),
+        "{err}"
+    );
 }
 
 #[test]
 fn cli_events_prints_json_lines() {
     let s = server();
     let mut child = Command::new(env!("CARGO_BIN_EXE_dyret"))
-        .args(["events", "--count", "2", "--socket", s.path.to_str().unwrap()])
+        .args([
+            "events",
+            "--count",
+            "2",
+            "--socket",
+            s.path.to_str().unwrap(),
+        ])
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
@@ -870,7 +912,10 @@ fn cli_evolve_walks_the_operator_through_the_prompts() {
         stderr.contains("Reset the robot to the start pose, then press Enter (r = retry"),
         "{stderr}"
     );
-    assert!(stdout.contains("experiment robot-test: 2 evaluations"), "{stdout}");
+    assert!(
+        stdout.contains("experiment robot-test: 2 evaluations"),
+        "{stdout}"
+    );
     assert!(stdout.contains("final hypervolume: 0.5000"), "{stdout}");
     assert!(stdout.contains("Pareto front (1 members)"), "{stdout}");
 }

@@ -276,7 +276,8 @@ pub fn format_status(r: &StatusReport) -> String {
                 v.position_rad,
                 v.current_a,
                 v.temperature_c,
-                v.voltage_v.map_or_else(|| "-".to_string(), |x| format!("{x:.1}")),
+                v.voltage_v
+                    .map_or_else(|| "-".to_string(), |x| format!("{x:.1}")),
                 if v.torque_on { "on" } else { "off" },
                 if v.hardware_error == 0 {
                     "-".to_string()

@@ -18,8 +18,8 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context as _};
-use dyret::control::sim_evaluator::{SimEvaluator, SimEvaluatorConfig};
 use dyret::config::DaemonConfig;
+use dyret::control::sim_evaluator::{SimEvaluator, SimEvaluatorConfig};
 use dyret::daemon::api::{ErrorKind, Event, Prompt, PromptKind, Request, Response};
 use dyret::daemon::client::{Client, ClientError};
 use dyret::evolution::PAPER_REFERENCE;
@@ -179,7 +179,11 @@ impl Progress {
 }
 
 /// The experiment the flags describe.
-fn build_config(args: &EvolveArgs, prefix: &str, description: &str) -> anyhow::Result<ExperimentConfig> {
+fn build_config(
+    args: &EvolveArgs,
+    prefix: &str,
+    description: &str,
+) -> anyhow::Result<ExperimentConfig> {
     let id = args.id.clone().unwrap_or_else(|| default_id(args, prefix));
     let mut config = ExperimentConfig::new(&id, args.complexity, args.evaluations, args.seed);
     config.population = args.population;
@@ -454,7 +458,11 @@ pub fn ask_prompt<R: BufRead, W: Write>(
             }
             Some(action) => return Ok(Some((action, None))),
             None if prompt.wants_distance => {
-                writeln!(out, "not a distance: {:?}; type metres, e.g. 1.25", line.trim())?;
+                writeln!(
+                    out,
+                    "not a distance: {:?}; type metres, e.g. 1.25",
+                    line.trim()
+                )?;
             }
             None => writeln!(out, "not an answer here: {:?}", line.trim())?,
         }
@@ -519,9 +527,11 @@ fn run_socket(args: &EvolveArgs) -> anyhow::Result<()> {
     bar.set_message(format!("hypervolume {:.4}", view.hypervolume));
     let stdin = std::io::stdin();
     loop {
-        let wait = from_status.as_ref().map_or(Duration::from_secs(1), |(_, t)| {
-            t.saturating_duration_since(Instant::now())
-        });
+        let wait = from_status
+            .as_ref()
+            .map_or(Duration::from_secs(1), |(_, t)| {
+                t.saturating_duration_since(Instant::now())
+            });
         let event = match client.next_event(wait) {
             Ok(e) => e,
             Err(ClientError::Closed) => {
@@ -694,7 +704,10 @@ mod tests {
         assert_eq!(answer(&p, "r\n").0, Some((OperatorAction::Retry, None)));
         assert_eq!(answer(&p, " D \n").0, Some((OperatorAction::Discard, None)));
         assert_eq!(answer(&p, "abort\n").0, Some((OperatorAction::Abort, None)));
-        assert_eq!(answer(&p, "cool down\n").0, Some((OperatorAction::CoolDown, None)));
+        assert_eq!(
+            answer(&p, "cool down\n").0,
+            Some((OperatorAction::CoolDown, None))
+        );
         // Nonsense, then a valid answer: asked again.
         let (got, out) = answer(&p, "x\nh\np\n");
         assert_eq!(got, Some((OperatorAction::Pause, None)));
@@ -716,7 +729,10 @@ mod tests {
         assert!(out.contains("Measure the distance walked"));
         assert!(out.contains("not a distance"));
         assert_eq!(answer(&p, "d\n").0, Some((OperatorAction::Discard, None)));
-        assert_eq!(answer(&p, "-0.5\n").0, Some((OperatorAction::Continue, Some(-0.5))));
+        assert_eq!(
+            answer(&p, "-0.5\n").0,
+            Some((OperatorAction::Continue, Some(-0.5)))
+        );
     }
 
     #[test]

@@ -132,7 +132,7 @@ impl Client {
         // without an envelope id and take the next answer without one.
         let id = (!matches!(request, Request::Experiment { .. })).then_some(id);
         let mut line = serde_json::to_string(&ClientMessage { id, request })
-        .map_err(|e| ClientError::Protocol(e.to_string()))?;
+            .map_err(|e| ClientError::Protocol(e.to_string()))?;
         line.push('\n');
         self.writer.write_all(line.as_bytes())?;
         let deadline = Instant::now() + self.timeout;

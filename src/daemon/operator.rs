@@ -252,12 +252,7 @@ impl Operator for SocketOperator {
              and enter it; discard if it cannot be measured.",
             ctx.id
         );
-        let mut prompt = Self::prompt(
-            ctx,
-            PromptKind::AfterEvaluation,
-            message,
-            DISTANCE_ACTIONS,
-        );
+        let mut prompt = Self::prompt(ctx, PromptKind::AfterEvaluation, message, DISTANCE_ACTIONS);
         prompt.wants_distance = true;
         match self.ask(prompt) {
             Some((A::Continue, distance)) => distance,
@@ -336,7 +331,10 @@ mod tests {
         for action in [A::Continue, A::Retry, A::Discard, A::Abort] {
             let p = wait_pending(&op);
             assert_eq!(p.kind, PromptKind::Reset);
-            assert_eq!((p.experiment.as_str(), p.candidate, p.budget), ("exp", 17, 64));
+            assert_eq!(
+                (p.experiment.as_str(), p.candidate, p.budget),
+                ("exp", 17, 64)
+            );
             assert!(!p.wants_distance);
             // Resume makes no sense at a reset prompt.
             let e = op.answer(A::Resume, None).unwrap_err();

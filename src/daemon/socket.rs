@@ -18,7 +18,9 @@
 //! `malformed`; longer than [`MAX_REQUEST_BYTES`] → `oversized` (the rest of the line is
 //! skipped; the connection stays usable); no `cmd`, or one the protocol does not have →
 //! `unknown_command`; a known command whose fields do not fit → `invalid_argument`. The `id` is
-//! echoed whenever it can be read as an unsigned integer.
+//! echoed whenever it can be read as an unsigned integer — except for `experiment`, whose own
+//! `id` field (the experiment's, a string) shares the envelope's key: that request is read
+//! without an envelope id and answered without one.
 //!
 //! `subscribe` is answered by the server itself (with [`Service::subscribe`]); every other
 //! request goes to [`Service::handle`].
@@ -414,8 +416,17 @@ pub fn classify(line: &[u8]) -> Result<ClientMessage, (Option<u64>, ApiError)> {
     };
     let id = object.get("id").and_then(Value::as_u64);
     let unknown = |m: String| (id, ApiError::new(ErrorKind::UnknownCommand, m));
+    let invalid =
+        |e: serde_json::Error| (id, ApiError::new(ErrorKind::InvalidArgument, e.to_string()));
     match object.get("cmd") {
         None => return Err(unknown("no `cmd` field".into())),
+        Some(Value::String(cmd)) if cmd == "experiment" => {
+            // `experiment`'s own `id` (a string) has the envelope's key, so that request
+            // cannot carry an envelope id: read it as the request's, answer without one.
+            return serde_json::from_value::<super::api::Request>(value)
+                .map(|request| ClientMessage { id: None, request })
+                .map_err(invalid);
+        }
         Some(Value::String(cmd)) if KNOWN_COMMANDS.contains(&cmd.as_str()) => {}
         Some(Value::String(cmd)) => {
             let shown: String = cmd.chars().take(64).collect();
@@ -426,8 +437,7 @@ pub fn classify(line: &[u8]) -> Result<ClientMessage, (Option<u64>, ApiError)> {
         }
         Some(_) => return Err(unknown("`cmd` must be a string".into())),
     }
-    serde_json::from_value::<ClientMessage>(value)
-        .map_err(|e| (id, ApiError::new(ErrorKind::InvalidArgument, e.to_string())))
+    serde_json::from_value::<ClientMessage>(value).map_err(invalid)
 }
 
 enum Line {
