@@ -144,10 +144,14 @@ impl Service for FakeService {
                     format!("duration_s {duration_s} is not in (0, 600]"),
                 ))
             }
-            Request::Walk { complexity, .. } if complexity == 13.0 => {
+            Request::Walk {
+                complexity: 13.0, ..
+            } => {
                 panic!("the fake service panics")
             }
-            Request::Walk { complexity, .. } if complexity == 7.0 => {
+            Request::Walk {
+                complexity: 7.0, ..
+            } => {
                 std::thread::sleep(Duration::from_millis(300));
                 Err(ApiError::new(ErrorKind::NotFound, "slow"))
             }
@@ -836,7 +840,7 @@ fn cli_status_and_estop_talk_to_the_socket() {
 #[test]
 fn cli_events_prints_json_lines() {
     let s = server();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_dyret"))
+    let child = Command::new(env!("CARGO_BIN_EXE_dyret"))
         .args([
             "events",
             "--count",
