@@ -152,7 +152,7 @@ impl Service for FakeService {
             Request::Walk {
                 complexity: 7.0, ..
             } => {
-                std::thread::sleep(Duration::from_millis(300));
+                std::thread::sleep(Duration::from_secs(2));
                 Err(ApiError::new(ErrorKind::NotFound, "slow"))
             }
             Request::Experiment { id } => Err(ApiError::new(
@@ -522,9 +522,24 @@ fn socket_file_is_mode_0660_and_removed_on_shutdown() {
     let mut s = server();
     let mode = std::fs::metadata(&s.path).unwrap().permissions().mode() & 0o777;
     assert_eq!(mode, 0o660, "mode {mode:o}");
+    let mut open = Raw::connect(&s.path);
+    open.status_works(1);
     s.handle.take().unwrap().shutdown();
     assert!(!s.path.exists());
     assert!(UnixStream::connect(&s.path).is_err());
+    // Open connections are closed.
+    let mut rest = String::new();
+    assert_eq!(open.reader.read_line(&mut rest).unwrap_or(0), 0);
+}
+
+#[tokio::test]
+async fn shutdown_inside_an_async_context_does_not_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("dyret.sock");
+    let handle = spawn_server(&path, FakeService::new()).unwrap();
+    assert_eq!(handle.path(), path);
+    handle.shutdown();
+    assert!(!path.exists());
 }
 
 #[test]
@@ -734,7 +749,7 @@ fn slow_requests_do_not_hold_up_other_connections() {
     slow.send(b"{\"cmd\":\"walk\",\"complexity\":7.0,\"duration_s\":1}\n");
     let started = Instant::now();
     Raw::connect(&s.path).status_works(1);
-    assert!(started.elapsed() < Duration::from_millis(250));
+    assert!(started.elapsed() < Duration::from_millis(1500));
     assert!(matches!(slow.line(), ServerMessage::Error { .. }));
 }
 

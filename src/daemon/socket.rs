@@ -113,8 +113,12 @@ impl ServerHandle {
     fn stop(&mut self) {
         if let Some(rt) = self.runtime.take() {
             // Drops every task (closing the connections); requests running on the blocking pool
-            // get a moment to finish.
-            rt.shutdown_timeout(Duration::from_secs(1));
+            // get a moment to finish. Inside another runtime, waiting is not allowed.
+            if tokio::runtime::Handle::try_current().is_ok() {
+                rt.shutdown_background();
+            } else {
+                rt.shutdown_timeout(Duration::from_secs(1));
+            }
             if let Ok(m) = std::fs::symlink_metadata(&self.path) {
                 if (m.dev(), m.ino()) == self.identity {
                     let _ = std::fs::remove_file(&self.path);
