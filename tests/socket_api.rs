@@ -635,7 +635,7 @@ fn a_client_that_never_reads_blocks_nobody_and_is_dropped() {
     reader.request(Request::Subscribe).unwrap();
     let mut talker = Raw::connect(&s.path);
     let started = Instant::now();
-    let detail = "x".repeat(500);
+    let detail = "x".repeat(200);
     let mut received = 0u64;
     for i in 0..20_000u64 {
         // Sending never waits for a subscriber.
@@ -644,6 +644,9 @@ fn a_client_that_never_reads_blocks_nobody_and_is_dropped() {
         });
         if i % 1000 == 0 {
             talker.status_works(i);
+        }
+        if i % 50 == 0 {
+            // The reading subscriber keeps up (it would be cut off too if it let its queue fill).
             while let Some(_e) = reader.next_event(Duration::from_millis(1)).unwrap() {
                 received += 1;
             }
@@ -668,7 +671,8 @@ fn a_client_that_never_reads_blocks_nobody_and_is_dropped() {
     let mut sink = Vec::new();
     let end = sleeper.reader.read_to_end(&mut sink);
     assert!(end.is_ok(), "{end:?}");
-    assert!(sink.len() < 10_000 * 500, "{}", sink.len());
+    // (All of them would be 20,000 lines of more than 200 bytes.)
+    assert!(sink.len() < 10_000 * 200, "{}", sink.len());
     talker.status_works(99);
 }
 
