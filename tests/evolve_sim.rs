@@ -125,7 +125,7 @@ fn a_killed_run_resumes_to_the_same_result() {
 }
 
 #[test]
-fn without_sim_the_daemon_is_missing() {
+fn without_sim_a_missing_daemon_is_named() {
     let out = Command::new(BIN)
         .args([
             "evolve",
@@ -141,5 +141,8 @@ fn without_sim_the_daemon_is_missing() {
         .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("daemon does not exist yet"), "{err}");
+    assert!(
+        err.contains("/nonexistent/dyret.sock") && err.contains("is the daemon running?"),
+        "{err}"
+    );
 }
