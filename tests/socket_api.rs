@@ -16,8 +16,13 @@ use dyret::daemon::api::{
     RobotState, ServerMessage, Service, ServoStatus, StatusReport, MAX_REQUEST_BYTES,
 };
 use dyret::daemon::client::{Client, ClientError};
+use dyret::daemon::operator::SocketOperator;
 use dyret::daemon::socket::{spawn_server, ServerHandle, SocketError, MAX_CONNECTIONS};
-use dyret::supervisor::{ExperimentConfig, ExperimentView, OperatorAction, Status, SummaryMember};
+use dyret::supervisor::fake::ZdtEvaluator;
+use dyret::supervisor::{
+    Durability, ExperimentConfig, ExperimentView, OperatorAction, RunEnd, Status, SummaryMember,
+    Supervisor,
+};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tokio::sync::broadcast;
@@ -941,4 +946,244 @@ fn cli_evolve_walks_the_operator_through_the_prompts() {
     );
     assert!(stdout.contains("final hypervolume: 0.5000"), "{stdout}");
     assert!(stdout.contains("Pareto front (1 members)"), "{stdout}");
+}
+
+/// A daemon that runs real experiments (the supervisor on the fake ZDT robot) with a
+/// [`SocketOperator`] answered over the socket.
+struct SupervisedService {
+    events: broadcast::Sender<Event>,
+    state_dir: PathBuf,
+    operator: Mutex<Option<SocketOperator>>,
+}
+
+impl Service for SupervisedService {
+    fn handle(&self, request: Request) -> Result<Response, ApiError> {
+        match request {
+            Request::Status => {
+                let mut r = report();
+                r.prompt = self
+                    .operator
+                    .lock()
+                    .unwrap()
+                    .as_ref()
+                    .and_then(|o| o.pending());
+                Ok(Response::Status(Box::new(r)))
+            }
+            Request::ExperimentStart { config } => {
+                let mut supervisor = Supervisor::open_or_create(&self.state_dir, *config)
+                    .map_err(|e| ApiError::new(ErrorKind::Failed, e.to_string()))?;
+                supervisor.set_durability(Durability::ProcessCrash);
+                let view = supervisor.view();
+                let operator = SocketOperator::new(self.events.clone());
+                *self.operator.lock().unwrap() = Some(operator.clone());
+                let events = self.events.clone();
+                std::thread::spawn(move || {
+                    let mut operator = operator;
+                    let mut robot = ZdtEvaluator::default();
+                    let reason = match supervisor.run(&mut robot, &mut operator) {
+                        Ok(RunEnd::Finished(_)) => "finished".to_string(),
+                        Ok(RunEnd::Aborted) => "aborted".to_string(),
+                        Err(e) => e.to_string(),
+                    };
+                    let _ = events.send(Event::ExperimentEnded {
+                        view: Box::new(supervisor.view()),
+                        reason,
+                    });
+                });
+                Ok(Response::Experiment(Box::new(view)))
+            }
+            Request::Operator { action, distance_m } => {
+                let operator = self.operator.lock().unwrap().clone();
+                match operator {
+                    Some(o) => o.answer(action, distance_m).map(|()| Response::Ok {
+                        message: "answered".into(),
+                        tick: None,
+                    }),
+                    None => Err(ApiError::new(ErrorKind::NotFound, "no experiment")),
+                }
+            }
+            _ => Err(ApiError::new(ErrorKind::NotAllowed, "not here")),
+        }
+    }
+
+    fn subscribe(&self) -> broadcast::Receiver<Event> {
+        self.events.subscribe()
+    }
+}
+
+fn supervised_server() -> (tempfile::TempDir, PathBuf, ServerHandle) {
+    let dir = tempfile::tempdir().unwrap();
+    let state_dir = dir.path().join("experiments");
+    std::fs::create_dir(&state_dir).unwrap();
+    let service = Arc::new(SupervisedService {
+        events: broadcast::channel(1024).0,
+        state_dir,
+        operator: Mutex::new(None),
+    });
+    let path = dir.path().join("dyret.sock");
+    let handle = spawn_server(&path, service).unwrap();
+    (dir, path, handle)
+}
+
+#[test]
+fn a_scripted_operator_answers_a_real_experiment_over_the_socket() {
+    let (_dir, path, _server) = supervised_server();
+    let mut client = Client::connect(&path).unwrap();
+    client.request(Request::Subscribe).unwrap();
+    let mut config = ExperimentConfig::new("flow", 0.0, 8, 3);
+    config.population = Some(4);
+    let Response::Experiment(view) = client
+        .request(Request::ExperimentStart {
+            config: Box::new(config),
+        })
+        .unwrap()
+    else {
+        panic!()
+    };
+    assert_eq!(view.budget, 8);
+    // Reset prompts: retry, discard, continue…; after each evaluation: first retry, then keep.
+    let mut resets = 0;
+    let mut afters = 0;
+    let ended = loop {
+        let event = client
+            .next_event(Duration::from_secs(20))
+            .unwrap()
+            .expect("an event");
+        match event {
+            Event::Prompt(p) => {
+                assert_eq!(p.experiment, "flow");
+                let action = match p.kind {
+                    PromptKind::Reset => {
+                        resets += 1;
+                        match resets {
+                            1 => OperatorAction::Retry,
+                            2 => OperatorAction::Discard,
+                            _ => OperatorAction::Continue,
+                        }
+                    }
+                    PromptKind::AfterEvaluation => {
+                        afters += 1;
+                        if afters == 1 {
+                            OperatorAction::Retry
+                        } else {
+                            OperatorAction::Continue
+                        }
+                    }
+                    other => panic!("unexpected prompt {other:?}"),
+                };
+                // The status shows the prompt while it waits.
+                let Response::Status(r) = client.request(Request::Status).unwrap() else {
+                    panic!()
+                };
+                assert_eq!(r.prompt.as_ref(), Some(&p));
+                // An action the prompt does not offer is refused, and it still waits.
+                assert!(matches!(
+                    client.request(Request::Operator {
+                        action: OperatorAction::Resume,
+                        distance_m: None
+                    }),
+                    Err(ClientError::Api(ApiError {
+                        kind: ErrorKind::InvalidArgument,
+                        ..
+                    }))
+                ));
+                client
+                    .request(Request::Operator {
+                        action,
+                        distance_m: None,
+                    })
+                    .unwrap();
+            }
+            Event::ExperimentEnded { view, reason } => break (view, reason),
+            other => panic!("unexpected event {other:?}"),
+        }
+    };
+    let (view, reason) = ended;
+    assert_eq!(reason, "finished");
+    assert_eq!(view.evaluations, 8);
+    assert_eq!(view.discarded, 1);
+    // 8 kept + 1 retried after evaluation = 9 evaluations; 2 extra resets (retry, discard).
+    assert_eq!(view.attempts, 9);
+    assert_eq!(afters, 9);
+    assert_eq!(resets, 11);
+    // No prompt is pending any more.
+    assert!(matches!(
+        client.request(Request::Operator {
+            action: OperatorAction::Continue,
+            distance_m: None
+        }),
+        Err(ClientError::Api(ApiError {
+            kind: ErrorKind::NotFound,
+            ..
+        }))
+    ));
+    // A second experiment, aborted at its first prompt, ends resumable.
+    let mut config = ExperimentConfig::new("flow-abort", 0.0, 8, 3);
+    config.population = Some(4);
+    client
+        .request(Request::ExperimentStart {
+            config: Box::new(config),
+        })
+        .unwrap();
+    loop {
+        match client.next_event(Duration::from_secs(20)).unwrap() {
+            Some(Event::Prompt(_)) => {
+                client
+                    .request(Request::Operator {
+                        action: OperatorAction::Abort,
+                        distance_m: None,
+                    })
+                    .unwrap();
+            }
+            Some(Event::ExperimentEnded { view, reason }) => {
+                assert_eq!(reason, "aborted");
+                assert_eq!(view.status, Status::Aborted);
+                break;
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+}
+
+#[test]
+fn cli_evolve_runs_a_real_experiment_and_prints_its_summary() {
+    let (_dir, path, _server) = supervised_server();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dyret"))
+        .args([
+            "evolve",
+            "--socket",
+            path.to_str().unwrap(),
+            "--complexity",
+            "0",
+            "--evaluations",
+            "8",
+            "--population",
+            "4",
+            "--seed",
+            "3",
+        ])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Enter at every prompt: 8 resets and 8 results.
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all("\n".repeat(16).as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "stdout:\n{stdout}\nstderr:\n{stderr}");
+    // Read from the experiment's summary.json, printed as `--sim` prints it.
+    assert!(
+        stdout.contains("experiment robot-c0-e8-s3-p4: 8 evaluations, 2 generations"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("final hypervolume: "), "{stdout}");
+    assert!(stdout.contains("Pareto front ("), "{stdout}");
+    assert!(stdout.contains("summary.json"), "{stdout}");
 }
