@@ -39,8 +39,12 @@ struct FakeService {
 
 impl FakeService {
     fn new() -> Arc<Self> {
+        Self::with_capacity(4096)
+    }
+
+    fn with_capacity(events: usize) -> Arc<Self> {
         Arc::new(Self {
-            events: broadcast::channel(4096).0,
+            events: broadcast::channel(events).0,
             estops: AtomicU64::new(0),
             handled: AtomicU64::new(0),
             operator_answers: Mutex::new(Vec::new()),
@@ -627,6 +631,41 @@ fn events_reach_subscribed_connections_only() {
     );
     assert!(other.silent(Duration::from_millis(200)));
     other.status_works(2);
+}
+
+#[test]
+fn a_subscriber_that_falls_behind_is_told_how_many_events_it_missed() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("dyret.sock");
+    // A tiny broadcast channel: the connection's event task cannot keep up with a burst.
+    let fake = FakeService::with_capacity(2);
+    let _server = spawn_server(&path, fake.clone()).unwrap();
+    let mut client = Client::connect(&path).unwrap();
+    client.request(Request::Subscribe).unwrap();
+    let total = 10_000u64;
+    for i in 0..total {
+        fake.events
+            .send(Event::Warning {
+                detail: i.to_string(),
+            })
+            .unwrap();
+    }
+    let (mut received, mut missed, mut lags) = (0, 0, 0);
+    while received + missed < total {
+        match client.next_event(Duration::from_secs(5)).unwrap() {
+            Some(Event::Lagged { missed: n }) => {
+                missed += n;
+                lags += 1;
+            }
+            Some(Event::Warning { .. }) => received += 1,
+            other => panic!("{other:?} after {received} + {missed}"),
+        }
+    }
+    assert_eq!(received + missed, total);
+    assert!(
+        lags > 0 && received > 0,
+        "{received} received, {missed} missed"
+    );
 }
 
 #[test]
