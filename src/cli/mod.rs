@@ -2,6 +2,7 @@
 
 pub mod calibrate;
 pub mod config;
+pub mod control;
 pub mod daemon;
 pub mod decode;
 pub mod evolve;

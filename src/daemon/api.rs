@@ -75,7 +75,9 @@ pub enum Request {
     Experiments,
     /// One experiment's progress.
     Experiment {
-        /// Its id.
+        /// Its id. On the wire `experiment` (`{"cmd":"experiment","experiment":"robot-c0.1-s1"}`):
+        /// `id` is the envelope's request id.
+        #[serde(rename = "experiment")]
         id: String,
     },
     /// Answer the running experiment's pending prompt ([`Event::Prompt`]).
@@ -490,6 +492,10 @@ mod tests {
                 distance_m: None
             }
         );
+        let m: ClientMessage =
+            serde_json::from_str(r#"{"id":4,"cmd":"experiment","experiment":"abc"}"#).unwrap();
+        assert_eq!(m.id, Some(4));
+        assert_eq!(m.request, Request::Experiment { id: "abc".into() });
         assert!(serde_json::from_str::<ClientMessage>(r#"{"cmd":"dance"}"#).is_err());
         assert!(serde_json::from_str::<ClientMessage>(r#"{"cmd":"torque"}"#).is_err());
     }

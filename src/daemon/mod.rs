@@ -1,11 +1,14 @@
 //! The daemon: the control socket's protocol ([`api`]), start-up ([`startup`]), the control loop
 //! on its own thread ([`control_loop`]), its safety rules ([`safety`]) and timing statistics
 //! ([`timing`]), the [`Service`](api::Service) the socket calls ([`service`]), the socket server
-//! ([`socket`]), assembling it all ([`run`]) and systemd integration ([`notify`]).
+//! ([`socket`]) and its client ([`client`]), the operator of experiments run by the daemon
+//! ([`operator`]), assembling it all ([`run`]) and systemd integration ([`notify`]).
 
 pub mod api;
+pub mod client;
 pub mod control_loop;
 pub mod notify;
+pub mod operator;
 pub mod run;
 pub mod safety;
 pub mod service;
