@@ -12,6 +12,7 @@ pub mod dynamixel;
 pub mod evolution;
 pub mod gait;
 pub mod imu;
+pub mod report;
 pub mod robot;
 pub mod supervisor;
 pub mod transport;

@@ -32,6 +32,11 @@ enum Command {
     Sim(cli::sim::SimArgs),
     /// Run (or resume) an experiment: NSGA-II over gaits, on the simulated robot with `--sim`.
     Evolve(cli::evolve::EvolveArgs),
+    /// Run (or resume) the paper's simulation study: complexities × budgets × runs, one
+    /// experiment directory each (see docs/grid.md).
+    Grid(cli::grid::GridArgs),
+    /// Write SVG plots, an HTML page and CSVs for an experiment or a grid directory.
+    Report(cli::report::ReportArgs),
     /// List the experiments in a state directory.
     Experiments(cli::evolve::ExperimentsArgs),
     /// Show one experiment.
@@ -55,6 +60,8 @@ fn main() -> anyhow::Result<()> {
         Command::Scan(args) => cli::scan::run(&args),
         Command::Sim(args) => cli::sim::run(&args),
         Command::Evolve(args) => cli::evolve::run(&args),
+        Command::Grid(args) => cli::grid::run(&args),
+        Command::Report(args) => cli::report::run(&args),
         Command::Experiments(args) => cli::evolve::run_list(&args),
         Command::Experiment(args) => cli::evolve::run_experiment(&args),
         Command::FakeExperiment(args) => cli::fake_experiment::run(&args),

@@ -12,7 +12,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context as _};
-use dyret::control::sim_evaluator::{SimEvaluator, SimEvaluatorConfig};
+use dyret::control::parallel_evaluator::ParallelSimEvaluator;
+use dyret::control::sim_evaluator::SimEvaluatorConfig;
 use dyret::supervisor::{
     list_experiments, show_experiment, AutomaticOperator, Context, Durability, ExperimentConfig,
     ExperimentView, Operator, OperatorAction, RunEnd, Summary, SummaryMember, Supervisor, Verdict,
@@ -52,6 +53,10 @@ pub struct EvolveArgs {
     /// Evaluation timeout, s (the paper's 10 s; shorter for quick tests).
     #[arg(long, default_value_t = 10.0, hide = true)]
     pub timeout_s: f64,
+    /// Threads evaluating a generation in parallel, one simulated world each (0: all cores).
+    /// The result is the same for any number; runs with morphology use one.
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
     /// Print the summary as JSON on stdout instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -185,8 +190,11 @@ pub fn run(args: &EvolveArgs) -> anyhow::Result<()> {
         view.budget
     );
     let started = Instant::now();
-    let mut robot = SimEvaluator::new(SimEvaluatorConfig::new(args.complexity, args.morphology))
-        .context("bringing up the simulated robot")?;
+    let mut robot = ParallelSimEvaluator::new(
+        SimEvaluatorConfig::new(args.complexity, args.morphology),
+        args.threads,
+    )
+    .context("bringing up the simulated robot")?;
     let mut operator = Progress {
         inner: AutomaticOperator {
             on_fault: OperatorAction::Retry,
@@ -212,12 +220,13 @@ pub fn run(args: &EvolveArgs) -> anyhow::Result<()> {
         print_summary(&summary, &summary_path);
     }
     eprintln!(
-        "{done} evaluations in {elapsed:.1} s ({:.2} evaluations/s)",
+        "{done} evaluations in {elapsed:.1} s ({:.2} evaluations/s, {} threads)",
         if elapsed > 0.0 {
             done as f64 / elapsed
         } else {
             0.0
-        }
+        },
+        if args.morphology { 1 } else { robot.threads() },
     );
     Ok(())
 }

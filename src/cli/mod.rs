@@ -6,5 +6,7 @@ pub mod decode;
 pub mod evolve;
 pub mod fake_experiment;
 pub mod gait;
+pub mod grid;
+pub mod report;
 pub mod scan;
 pub mod sim;

@@ -17,6 +17,7 @@
 //! - [`sim_evaluator`]: the supervisor's [`Evaluator`](crate::supervisor::Evaluator) on the
 //!   simulated robot with the physics world.
 
+pub mod parallel_evaluator;
 pub mod sim_evaluator;
 
 use std::time::{Duration, Instant};

@@ -77,6 +77,13 @@ pub struct EvaluationOutcome {
 
 /// The robot (real or simulated) as the supervisor drives it.
 pub trait Evaluator {
+    /// The individuals about to be evaluated, in the order the supervisor will take them: called
+    /// once a generation's queue is formed (after its `generation_asked` line, and again with
+    /// what is left of it when a run resumes). A hint only — the supervisor still calls
+    /// [`Evaluator::prepare`] and [`Evaluator::evaluate`] for each, in order, and journals each
+    /// as before. An evaluator whose results depend on the genotype alone may compute them ahead
+    /// (in parallel) here; the default does nothing.
+    fn upcoming(&mut self, _genotypes: &[Vec<f64>], _spec: &EvalSpec) {}
     /// Sets the leg lengths for `genotype` and moves to the start pose.
     fn prepare(&mut self, genotype: &[f64], spec: &EvalSpec) -> Result<(), EvalFault>;
     /// Walks the gait until the distance or the timeout of `spec`, recording samples.
@@ -822,6 +829,8 @@ impl Supervisor {
         }
         let mut prepared = false;
         let mut timings = Timings::default();
+        // The generation whose queue the evaluator has been told about in this call.
+        let mut announced: Option<u64> = None;
         loop {
             if self.state.status == Status::Paused {
                 let action = operator.paused(&self.context());
@@ -852,6 +861,16 @@ impl Supervisor {
                 continue;
             };
             let spec = self.state.config.evaluation;
+            if announced != Some(self.state.generation) {
+                let genotypes: Vec<Vec<f64>> = self
+                    .state
+                    .queue
+                    .iter()
+                    .map(|c| c.genotype.clone())
+                    .collect();
+                evaluator.upcoming(&genotypes, &spec);
+                announced = Some(self.state.generation);
+            }
             if !prepared {
                 let t = Instant::now();
                 match evaluator.prepare(&candidate.genotype, &spec) {

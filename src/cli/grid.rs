@@ -1,0 +1,289 @@
+//! `dyret grid`: the paper's simulation study (§4.2) — every complexity × budget × run as its
+//! own experiment directory under `--out`, run on the simulated robot, resumable, with a
+//! progress bar. See `docs/grid.md`.
+//!
+//! Threads: the experiments are independent, so the pool of `--threads` workers takes whole
+//! experiments, longest budget first (each then evaluates sequentially, one world per worker:
+//! no idle thread inside a generation). When fewer experiments are left than workers, each one
+//! gets the spare threads for its generations ([`ParallelSimEvaluator`]). Either way every
+//! experiment's result is a pure function of its configuration, so the thread count changes
+//! nothing but the time.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context as _};
+use dyret::control::parallel_evaluator::{available_threads, ParallelSimEvaluator};
+use dyret::control::sim_evaluator::SimEvaluatorConfig;
+use dyret::supervisor::{
+    AutomaticOperator, Context, Durability, ExperimentConfig, Operator, OperatorAction, RunEnd,
+    Status, Supervisor, Verdict,
+};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+/// Arguments of `dyret grid`.
+#[derive(clap::Args, Debug)]
+pub struct GridArgs {
+    /// Gait complexities, comma-separated, each in [0, 1].
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub complexities: Vec<f64>,
+    /// Evaluation budgets, comma-separated (each a multiple of every complexity's population).
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub budgets: Vec<u64>,
+    /// Runs (independent seeds) per complexity and budget.
+    #[arg(long)]
+    pub runs: u64,
+    /// Worker threads (0: all cores). The results are the same for any number.
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Base seed; run `r` uses a seed derived from it and `r` (the same for every cell).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Directory holding the experiment directories.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Evaluation timeout, s (the paper's 10 s; shorter for quick tests).
+    #[arg(long, default_value_t = 10.0, hide = true)]
+    pub timeout_s: f64,
+    /// No progress bar (a line per finished experiment on stderr instead).
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
+/// The seed of run `run` of a grid with base seed `base` (splitmix64 of the pair).
+pub fn run_seed(base: u64, run: u64) -> u64 {
+    let mut z = base
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(run.wrapping_add(1).wrapping_mul(0xBF58_476D_1CE4_E5B9));
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The experiment id of a grid cell's run, e.g. `c0.2-e64-r0`.
+pub fn cell_id(complexity: f64, budget: u64, run: u64, timeout_s: f64) -> String {
+    let mut id = format!("c{complexity}-e{budget}-r{run}");
+    if timeout_s != 10.0 {
+        id.push_str(&format!("-t{timeout_s}"));
+    }
+    id
+}
+
+/// Every experiment of the grid, validated.
+fn configs(args: &GridArgs) -> anyhow::Result<Vec<(ExperimentConfig, u64)>> {
+    if args.runs == 0 {
+        bail!("--runs must be at least 1");
+    }
+    let mut out = Vec::new();
+    for &budget in &args.budgets {
+        for &complexity in &args.complexities {
+            for run in 0..args.runs {
+                let id = cell_id(complexity, budget, run, args.timeout_s);
+                let mut c =
+                    ExperimentConfig::new(&id, complexity, budget, run_seed(args.seed, run));
+                c.evaluation.timeout_s = args.timeout_s;
+                c.description = format!(
+                    "dyret grid: complexity {complexity}, budget {budget}, run {run} of base seed {}",
+                    args.seed
+                );
+                c.validate().with_context(|| {
+                    format!(
+                        "complexity {complexity}, budget {budget} (population {})",
+                        c.population_size()
+                            .map(|p| p.to_string())
+                            .unwrap_or_else(|_| "?".into())
+                    )
+                })?;
+                out.push((c, run));
+            }
+        }
+    }
+    let mut ids: Vec<&str> = out.iter().map(|(c, _)| c.id.as_str()).collect();
+    ids.sort_unstable();
+    if ids.windows(2).any(|w| w[0] == w[1]) {
+        bail!("the same complexity or budget is listed twice");
+    }
+    Ok(out)
+}
+
+/// Counts kept evaluations on the progress bar; otherwise the automatic operator (faults are
+/// retried).
+struct Counting<'a> {
+    inner: AutomaticOperator,
+    bar: &'a ProgressBar,
+}
+
+impl Operator for Counting<'_> {
+    fn await_reset(&mut self, ctx: &Context) -> OperatorAction {
+        self.inner.await_reset(ctx)
+    }
+    fn after_evaluation(&mut self, ctx: &Context, verdict: Verdict<'_>) -> OperatorAction {
+        let action = self.inner.after_evaluation(ctx, verdict);
+        if matches!(verdict, Verdict::Evaluated(_)) && action == OperatorAction::Continue {
+            self.bar.inc(1);
+        }
+        action
+    }
+}
+
+/// What a finished job reports.
+struct Done {
+    id: String,
+    hypervolume: f64,
+    evaluations: u64,
+    seconds: f64,
+}
+
+fn run_one(
+    out: &Path,
+    config: ExperimentConfig,
+    threads: usize,
+    bar: &ProgressBar,
+) -> anyhow::Result<Done> {
+    let id = config.id.clone();
+    let complexity = config.complexity;
+    let started = Instant::now();
+    let mut supervisor = Supervisor::open_or_create(out, config)
+        .with_context(|| format!("opening experiment {id} in {}", out.display()))?;
+    supervisor.set_durability(Durability::ProcessCrash);
+    let before = supervisor.view().evaluations;
+    let mut robot = ParallelSimEvaluator::new(SimEvaluatorConfig::new(complexity, false), threads)
+        .context("bringing up the simulated robot")?;
+    let mut operator = Counting {
+        inner: AutomaticOperator {
+            on_fault: OperatorAction::Retry,
+        },
+        bar,
+    };
+    match supervisor
+        .run(&mut robot, &mut operator)
+        .with_context(|| format!("experiment {id}"))?
+    {
+        RunEnd::Finished(summary) => Ok(Done {
+            id,
+            hypervolume: summary.hypervolume,
+            evaluations: summary.evaluations - before,
+            seconds: started.elapsed().as_secs_f64(),
+        }),
+        RunEnd::Aborted => bail!("experiment {id} was aborted"),
+    }
+}
+
+/// Runs `dyret grid`.
+pub fn run(args: &GridArgs) -> anyhow::Result<()> {
+    let all = configs(args)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let total: u64 = all.iter().map(|(c, _)| c.evaluations).sum();
+    let mut done_evals = 0u64;
+    let mut finished = 0usize;
+    let mut jobs = Vec::new();
+    for (config, _run) in all.iter().cloned() {
+        let dir = args.out.join(&config.id);
+        if dir.join("config.json").exists() {
+            let view = dyret::supervisor::show_experiment(&dir)
+                .with_context(|| format!("reading {}", dir.display()))?;
+            if view.config != config {
+                bail!(
+                    "{}: holds an experiment with a different configuration",
+                    dir.display()
+                );
+            }
+            done_evals += view.evaluations;
+            if view.status == Status::Finished && dir.join("summary.json").exists() {
+                finished += 1;
+                continue;
+            }
+        }
+        jobs.push(config);
+    }
+    // Longest first: the pool then ends with short experiments and little idle time.
+    jobs.sort_by(|a, b| b.evaluations.cmp(&a.evaluations));
+    let threads = if args.threads == 0 {
+        available_threads()
+    } else {
+        args.threads
+    };
+    eprintln!(
+        "grid in {}: {} experiments ({} finished, {} to run), {done_evals}/{total} evaluations done, {threads} threads",
+        args.out.display(),
+        all.len(),
+        finished,
+        jobs.len()
+    );
+    let bar = if args.no_progress {
+        ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::hidden())
+    } else {
+        ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr())
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{wide_bar}] {pos}/{len} evaluations, {per_sec}, ETA {eta_precise} {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar.set_position(done_evals);
+    bar.reset_eta();
+    bar.enable_steady_tick(Duration::from_millis(500));
+    let n_jobs = jobs.len();
+    let next = AtomicUsize::new(0);
+    let failed = AtomicBool::new(false);
+    let errors: Mutex<Vec<anyhow::Error>> = Mutex::new(Vec::new());
+    let finished_count = AtomicUsize::new(finished);
+    let n_all = all.len();
+    let workers = threads.min(n_jobs).max(1);
+    let started = Instant::now();
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| loop {
+                if failed.load(Ordering::Relaxed) {
+                    break;
+                }
+                let i = next.fetch_add(1, Ordering::SeqCst);
+                let Some(config) = jobs.get(i).cloned() else {
+                    break;
+                };
+                // Spare threads (fewer experiments left than workers) go to the generations.
+                let left = n_jobs - i;
+                let per_job = (threads / left.min(workers).max(1)).max(1);
+                let result = run_one(&args.out, config, per_job, &bar);
+                match result {
+                    Ok(d) => {
+                        let n = finished_count.fetch_add(1, Ordering::SeqCst) + 1;
+                        bar.set_message(format!("({n}/{n_all} experiments)"));
+                        let line = format!(
+                            "finished {} ({n}/{n_all}): hypervolume {:.4}, {} evaluations in {:.1} s",
+                            d.id, d.hypervolume, d.evaluations, d.seconds
+                        );
+                        if bar.is_hidden() {
+                            eprintln!("{line}");
+                        } else {
+                            bar.println(line);
+                        }
+                    }
+                    Err(e) => {
+                        failed.store(true, Ordering::Relaxed);
+                        if let Ok(mut errs) = errors.lock() {
+                            errs.push(e);
+                        }
+                    }
+                }
+            });
+        }
+    });
+    bar.finish_and_clear();
+    let errors = errors.into_inner().unwrap_or_default();
+    if let Some(e) = errors.into_iter().next() {
+        return Err(e.context("the grid stopped (run the command again to resume it)"));
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    let ran = bar.position().saturating_sub(done_evals);
+    eprintln!(
+        "grid finished: {n_all} experiments; {ran} evaluations in {elapsed:.1} s ({:.2} evaluations/s)",
+        if elapsed > 0.0 { ran as f64 / elapsed } else { 0.0 }
+    );
+    Ok(())
+}

@@ -1,0 +1,255 @@
+//! [`ParallelSimEvaluator`]: the simulated DyRET evaluating a whole generation at once, one
+//! physics world per thread, with results identical to [`SimEvaluator`]'s for any thread count.
+//!
+//! Without morphology a [`SimEvaluator`] builds a fresh robot for every evaluation, so an
+//! evaluation's outcome is a pure function of its genotype (and the configuration). That makes a
+//! generation embarrassingly parallel: when the supervisor forms a generation's queue it calls
+//! [`Evaluator::upcoming`], and this evaluator runs every queued genotype on `threads` scoped
+//! threads, each with its own [`SimEvaluator`] (its own world; rapier is built without its
+//! `parallel` feature, so a world is deterministic). The outcomes are cached, keyed by the exact
+//! bits of the genotype. The supervisor then walks its queue as always — a journal line before
+//! every effect, in the same order — and [`Evaluator::prepare`] / [`Evaluator::evaluate`] hand
+//! back the cached outcome. A miss (a retry after a fault, an individual re-issued after a
+//! discard whose outcome was already used, an evaluator that was not told) is computed on the
+//! spot, sequentially, by the same code on a fresh robot, so it is the same outcome.
+//!
+//! Which thread evaluates which genotype does not matter (work is shared out dynamically), and
+//! the journal never sees the threads: the journal lines are bit-identical for any thread count
+//! except the `timings` (a cached evaluation reports the time it took to fetch it).
+//!
+//! With morphology the robot is kept between evaluations (its linear actuators move at 1 mm/s,
+//! a rebuild per evaluation would cost more than the walk), so an outcome depends on the
+//! evaluations before it; such runs are **not** parallelised: everything goes to one
+//! [`SimEvaluator`] in the supervisor's order, whatever the thread count.
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+use super::sim_evaluator::{BringUpError, SimEvaluator, SimEvaluatorConfig};
+use crate::supervisor::{EvalFault, EvalSpec, EvaluationOutcome, Evaluator};
+
+/// An outcome computed ahead: a fault of `prepare`, or what `evaluate` returned.
+#[derive(Debug, Clone)]
+enum Precomputed {
+    PrepareFault(EvalFault),
+    Evaluated(Result<EvaluationOutcome, EvalFault>),
+}
+
+type Key = Vec<u64>;
+
+fn key(genotype: &[f64]) -> Key {
+    genotype.iter().map(|g| g.to_bits()).collect()
+}
+
+/// Statistics of the cache (for tests and progress reports).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ParallelStats {
+    /// Evaluations computed ahead, in parallel.
+    pub precomputed: u64,
+    /// Evaluations served from the cache.
+    pub hits: u64,
+    /// Evaluations computed on the spot (cache misses).
+    pub misses: u64,
+}
+
+/// The simulated robot on `threads` worlds (see the [module docs](self)).
+pub struct ParallelSimEvaluator {
+    config: SimEvaluatorConfig,
+    threads: usize,
+    /// The robot of sequential evaluations (misses, and everything with morphology).
+    sequential: SimEvaluator,
+    cache: HashMap<Key, Vec<Precomputed>>,
+    /// The cached outcome taken by the last `prepare`, for the `evaluate` that follows.
+    staged: Option<Result<EvaluationOutcome, EvalFault>>,
+    /// Whether `sequential` was prepared for the current individual.
+    sequential_prepared: bool,
+    stats: ParallelStats,
+    /// Called with the number of evaluations finished ahead, as they finish (progress bars).
+    on_precomputed: Option<Box<dyn Fn(u64) + Send + Sync>>,
+}
+
+impl std::fmt::Debug for ParallelSimEvaluator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ParallelSimEvaluator")
+            .field("config", &self.config)
+            .field("threads", &self.threads)
+            .field("stats", &self.stats)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The number of threads "all cores" means here.
+pub fn available_threads() -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+}
+
+impl ParallelSimEvaluator {
+    /// Brings up the sequential robot (the worlds of the threads are built per generation).
+    /// `threads` 0 means all cores.
+    ///
+    /// # Errors
+    /// The simulated robot could not be brought up.
+    pub fn new(config: SimEvaluatorConfig, threads: usize) -> Result<Self, BringUpError> {
+        let threads = if threads == 0 {
+            available_threads()
+        } else {
+            threads
+        };
+        Ok(Self {
+            sequential: SimEvaluator::new(config.clone())?,
+            config,
+            threads,
+            cache: HashMap::new(),
+            staged: None,
+            sequential_prepared: false,
+            stats: ParallelStats::default(),
+            on_precomputed: None,
+        })
+    }
+
+    /// The threads used per generation.
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+
+    /// Cache statistics so far.
+    pub fn stats(&self) -> ParallelStats {
+        self.stats
+    }
+
+    /// Calls `f(1)` each time an evaluation computed ahead finishes (from the worker threads).
+    pub fn set_on_precomputed(&mut self, f: impl Fn(u64) + Send + Sync + 'static) {
+        self.on_precomputed = Some(Box::new(f));
+    }
+
+    fn parallel(&self) -> bool {
+        !self.config.morphology
+    }
+
+    /// Evaluates `genotypes` on up to `threads` fresh worlds; the outcomes in input order.
+    fn compute_all(&self, genotypes: &[Vec<f64>], spec: &EvalSpec) -> Vec<Precomputed> {
+        let n = genotypes.len();
+        let next = AtomicUsize::new(0);
+        let results: Mutex<Vec<Option<Precomputed>>> = Mutex::new(vec![None; n]);
+        let workers = self.threads.min(n).max(1);
+        let config = &self.config;
+        let notify = self.on_precomputed.as_deref();
+        std::thread::scope(|scope| {
+            for _ in 0..workers {
+                scope.spawn(|| loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= n {
+                        break;
+                    }
+                    let outcome = evaluate_fresh(config, &genotypes[i], spec);
+                    if let Ok(mut r) = results.lock() {
+                        r[i] = Some(outcome);
+                    }
+                    if let Some(f) = notify {
+                        f(1);
+                    }
+                });
+            }
+        });
+        results
+            .into_inner()
+            .unwrap_or_default()
+            .into_iter()
+            .map(|r| {
+                r.unwrap_or_else(|| {
+                    Precomputed::PrepareFault(EvalFault::Other {
+                        detail: "a worker thread panicked".into(),
+                    })
+                })
+            })
+            .collect()
+    }
+}
+
+/// One evaluation on a robot built for it: what a [`SimEvaluator`] does for every evaluation
+/// after its first.
+fn evaluate_fresh(config: &SimEvaluatorConfig, genotype: &[f64], spec: &EvalSpec) -> Precomputed {
+    let mut robot = match SimEvaluator::new(config.clone()) {
+        Ok(r) => r,
+        Err(e) => {
+            return Precomputed::PrepareFault(EvalFault::CommFailure {
+                detail: format!("bringing up the simulated robot: {e}"),
+            })
+        }
+    };
+    if let Err(f) = robot.prepare(genotype, spec) {
+        return Precomputed::PrepareFault(f);
+    }
+    Precomputed::Evaluated(robot.evaluate(genotype, spec))
+}
+
+impl Evaluator for ParallelSimEvaluator {
+    fn upcoming(&mut self, genotypes: &[Vec<f64>], spec: &EvalSpec) {
+        self.cache.clear();
+        if !self.parallel() || genotypes.is_empty() {
+            return;
+        }
+        let outcomes = self.compute_all(genotypes, spec);
+        self.stats.precomputed += outcomes.len() as u64;
+        // Reversed so that `pop` hands out duplicates in queue order (they are equal anyway).
+        for (g, o) in genotypes.iter().zip(outcomes).rev() {
+            self.cache.entry(key(g)).or_default().push(o);
+        }
+    }
+
+    fn prepare(&mut self, genotype: &[f64], spec: &EvalSpec) -> Result<(), EvalFault> {
+        self.staged = None;
+        self.sequential_prepared = false;
+        if let Some(list) = self.cache.get_mut(&key(genotype)) {
+            if let Some(found) = list.pop() {
+                if list.is_empty() {
+                    self.cache.remove(&key(genotype));
+                }
+                self.stats.hits += 1;
+                return match found {
+                    Precomputed::PrepareFault(f) => Err(f),
+                    Precomputed::Evaluated(r) => {
+                        self.staged = Some(r);
+                        Ok(())
+                    }
+                };
+            }
+        }
+        if self.parallel() {
+            self.stats.misses += 1;
+        }
+        self.sequential.prepare(genotype, spec)?;
+        self.sequential_prepared = true;
+        Ok(())
+    }
+
+    fn evaluate(
+        &mut self,
+        genotype: &[f64],
+        spec: &EvalSpec,
+    ) -> Result<EvaluationOutcome, EvalFault> {
+        if let Some(r) = self.staged.take() {
+            return r;
+        }
+        if !self.sequential_prepared {
+            self.sequential.prepare(genotype, spec)?;
+        }
+        self.sequential_prepared = false;
+        self.sequential.evaluate(genotype, spec)
+    }
+
+    fn cool_down(&mut self) -> Result<(), EvalFault> {
+        self.sequential.cool_down()
+    }
+
+    fn restart_servos(&mut self) -> Result<(), EvalFault> {
+        self.sequential.restart_servos()
+    }
+
+    fn rehome_actuators(&mut self) -> Result<(), EvalFault> {
+        self.sequential.rehome_actuators()
+    }
+}

@@ -1,0 +1,288 @@
+//! Reading experiment directories into the numbers the report plots.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use crate::evolution::{hypervolume_2d_max, Nsga2, PAPER_REFERENCE};
+use crate::supervisor::journal::{read_journal, read_json, ExperimentDir, Stage, CONFIG_FILE};
+use crate::supervisor::{Entry, ExperimentConfig, OperatorAction, Summary, SupervisorError};
+
+/// One kept evaluation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KeptEval {
+    /// Its generation.
+    pub generation: u64,
+    /// [speed m/min, stability].
+    pub objectives: [f64; 2],
+    /// The gait parameters (name, value) as the evaluator reported them.
+    pub phenotype: Vec<(String, f64)>,
+}
+
+/// An experiment as the report sees it.
+#[derive(Debug, Clone)]
+pub struct ExperimentData {
+    /// Its directory.
+    pub dir: PathBuf,
+    /// Its configuration.
+    pub config: ExperimentConfig,
+    /// Population size.
+    pub population: usize,
+    /// Whether the budget is spent (`summary.json` read).
+    pub finished: bool,
+    /// The kept evaluations, in order.
+    pub kept: Vec<KeptEval>,
+    /// Hypervolume of every kept evaluation so far, after each one.
+    pub archive_hv: Vec<f64>,
+    /// Hypervolume of the population after each completed generation: (evaluations, value).
+    pub population_hv: Vec<(u64, f64)>,
+    /// The final population's hypervolume (`summary.json`), when finished.
+    pub final_hv: Option<f64>,
+    /// The final Pareto front (or, unfinished, the non-dominated kept evaluations).
+    pub front: Vec<[f64; 2]>,
+}
+
+fn dominates_or_equals(a: &[f64; 2], b: &[f64; 2]) -> bool {
+    a[0] >= b[0] && a[1] >= b[1]
+}
+
+/// Adds `p` to the non-dominated set `front`.
+fn add_to_front(front: &mut Vec<[f64; 2]>, p: [f64; 2]) {
+    if front.iter().any(|q| dominates_or_equals(q, &p)) {
+        return;
+    }
+    front.retain(|q| !dominates_or_equals(&p, q));
+    front.push(p);
+}
+
+fn phenotype_of(v: &serde_json::Value) -> Vec<(String, f64)> {
+    match v {
+        serde_json::Value::Object(map) => map
+            .iter()
+            .filter_map(|(k, v)| v.as_f64().map(|x| (k.clone(), x)))
+            .collect(),
+        _ => Vec::new(),
+    }
+}
+
+/// Reads one experiment directory: its configuration, its journal (replayed for the kept
+/// evaluations and the engine snapshots) and, if finished, `summary.json`.
+///
+/// # Errors
+/// Unreadable files.
+pub fn load_experiment(dir: &Path) -> Result<ExperimentData, SupervisorError> {
+    let ed = ExperimentDir::new(dir);
+    if !ed.config().exists() {
+        return Err(SupervisorError::NotAnExperiment(dir.to_path_buf()));
+    }
+    let config: ExperimentConfig = read_json(&ed.config())?;
+    let population = config.population_size()?;
+    let journal = read_journal(&ed.journal())?;
+    let mut kept = Vec::new();
+    let mut archive_hv = Vec::new();
+    let mut population_hv = Vec::new();
+    let mut archive_front: Vec<[f64; 2]> = Vec::new();
+    let mut pending = None;
+    let mut finished = false;
+    for line in journal.lines {
+        match line.entry {
+            Entry::GenerationAsked {
+                generation, engine, ..
+            } if generation > 0 => {
+                if let Ok(e) = Nsga2::from_json(&engine.to_string()) {
+                    let points: Vec<[f64; 2]> = e
+                        .population()
+                        .iter()
+                        .filter_map(|i| Some([*i.objectives.first()?, *i.objectives.get(1)?]))
+                        .collect();
+                    let hv = hypervolume_2d_max(&points, PAPER_REFERENCE).unwrap_or(0.0);
+                    population_hv.push((kept.len() as u64, hv));
+                }
+            }
+            Entry::EvaluationResult(rec) => pending = Some(rec),
+            Entry::Action { stage, action, .. } if stage == Stage::Result => {
+                let rec = pending.take();
+                if matches!(action, OperatorAction::Continue | OperatorAction::Resume) {
+                    if let Some(rec) = rec {
+                        let o = rec.fitness.objectives();
+                        add_to_front(&mut archive_front, o);
+                        archive_hv.push(
+                            hypervolume_2d_max(&archive_front, PAPER_REFERENCE).unwrap_or(0.0),
+                        );
+                        kept.push(KeptEval {
+                            generation: rec.generation,
+                            objectives: o,
+                            phenotype: phenotype_of(&rec.phenotype),
+                        });
+                    }
+                }
+            }
+            Entry::Action {
+                action: OperatorAction::Discard,
+                ..
+            } => pending = None,
+            Entry::ExperimentFinished { .. } => finished = true,
+            _ => {}
+        }
+    }
+    let mut final_hv = None;
+    let mut front = archive_front;
+    if finished && ed.summary().exists() {
+        let summary: Summary = read_json(&ed.summary())?;
+        final_hv = Some(summary.hypervolume);
+        population_hv.push((summary.evaluations, summary.hypervolume));
+        front = summary
+            .pareto_front
+            .iter()
+            .map(|m| [m.speed_m_per_min, m.stability])
+            .collect();
+    } else {
+        finished = false;
+    }
+    front.sort_by(|a, b| a[0].total_cmp(&b[0]));
+    Ok(ExperimentData {
+        dir: dir.to_path_buf(),
+        config,
+        population,
+        finished,
+        kept,
+        archive_hv,
+        population_hv,
+        final_hv,
+        front,
+    })
+}
+
+/// The experiment directories of `dir`: itself if it holds a `config.json`, else its
+/// subdirectories that do, sorted by name.
+///
+/// # Errors
+/// `dir` unreadable, or no experiment there.
+pub fn experiment_dirs(dir: &Path) -> Result<Vec<PathBuf>, std::io::Error> {
+    if dir.join(CONFIG_FILE).is_file() {
+        return Ok(vec![dir.to_path_buf()]);
+    }
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(dir)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join(CONFIG_FILE).is_file())
+        .collect();
+    dirs.sort();
+    Ok(dirs)
+}
+
+/// Summary statistics of a sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stats {
+    /// Sample size.
+    pub n: usize,
+    /// Mean.
+    pub mean: f64,
+    /// Standard deviation (n − 1).
+    pub sd: f64,
+    /// Half-width of the 95 % confidence interval of the mean (Student's t).
+    pub ci95: f64,
+    /// Minimum.
+    pub min: f64,
+    /// First quartile.
+    pub q1: f64,
+    /// Median.
+    pub median: f64,
+    /// Third quartile.
+    pub q3: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+/// Two-sided 97.5 % quantile of Student's t with `df` degrees of freedom.
+pub fn t975(df: usize) -> f64 {
+    const T: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
+    ];
+    match df {
+        0 => f64::NAN,
+        d if d <= 30 => T[d - 1],
+        d if d <= 60 => 2.000 + (2.042 - 2.000) * (60 - d) as f64 / 30.0,
+        d if d <= 120 => 1.980 + (2.000 - 1.980) * (120 - d) as f64 / 60.0,
+        _ => 1.960,
+    }
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let pos = q * (sorted.len() - 1) as f64;
+    let lo = pos.floor() as usize;
+    let hi = pos.ceil() as usize;
+    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
+}
+
+impl Stats {
+    /// The statistics of `values`; `None` if empty.
+    pub fn of(values: &[f64]) -> Option<Stats> {
+        if values.is_empty() {
+            return None;
+        }
+        let n = values.len();
+        let mean = values.iter().sum::<f64>() / n as f64;
+        let sd = if n > 1 {
+            (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
+        } else {
+            0.0
+        };
+        let ci95 = if n > 1 {
+            t975(n - 1) * sd / (n as f64).sqrt()
+        } else {
+            0.0
+        };
+        let mut s = values.to_vec();
+        s.sort_by(f64::total_cmp);
+        Some(Stats {
+            n,
+            mean,
+            sd,
+            ci95,
+            min: s[0],
+            q1: quantile(&s, 0.25),
+            median: quantile(&s, 0.5),
+            q3: quantile(&s, 0.75),
+            max: s[n - 1],
+        })
+    }
+}
+
+/// A (budget, complexity) cell of a grid: its experiments.
+#[derive(Debug, Clone)]
+pub struct Cell {
+    /// Evaluation budget.
+    pub budget: u64,
+    /// Complexity.
+    pub complexity: f64,
+    /// The experiments (runs), by directory name.
+    pub runs: Vec<usize>,
+}
+
+impl Cell {
+    /// Final hypervolumes of the finished runs.
+    pub fn finals(&self, experiments: &[ExperimentData]) -> Vec<f64> {
+        self.runs
+            .iter()
+            .filter_map(|&i| experiments[i].final_hv)
+            .collect()
+    }
+}
+
+/// The experiments grouped into cells, by budget then complexity.
+pub fn cells(experiments: &[ExperimentData]) -> Vec<Cell> {
+    let mut map: BTreeMap<(u64, i64), Cell> = BTreeMap::new();
+    for (i, e) in experiments.iter().enumerate() {
+        let c = e.config.complexity;
+        map.entry((e.config.evaluations, (c * 1e9).round() as i64))
+            .or_insert_with(|| Cell {
+                budget: e.config.evaluations,
+                complexity: c,
+                runs: Vec::new(),
+            })
+            .runs
+            .push(i);
+    }
+    map.into_values().collect()
+}

@@ -1,0 +1,243 @@
+//! `dyret grid` and `dyret report` through the binary: a grid cell gives bit-identical results
+//! (journal lines except timings, sample files, summary) with one thread and with two; a re-run
+//! skips finished experiments and resumes an interrupted one to the same result; the report of a
+//! tiny grid writes SVGs that parse, one HTML page with every SVG inlined, and CSVs that parse.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const BIN: &str = env!("CARGO_BIN_EXE_dyret");
+
+fn grid(out: &Path, complexities: &str, budgets: &str, runs: u32, threads: u32) -> Output {
+    let output = Command::new(BIN)
+        .args([
+            "grid",
+            "--complexities",
+            complexities,
+            "--budgets",
+            budgets,
+            "--runs",
+            &runs.to_string(),
+            "--threads",
+            &threads.to_string(),
+            "--seed",
+            "3",
+            "--timeout-s",
+            "1",
+            "--no-progress",
+            "--out",
+        ])
+        .arg(out)
+        .env_remove("RUST_BACKTRACE")
+        .output()
+        .expect("run dyret grid");
+    assert!(
+        output.status.success(),
+        "dyret grid failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    output
+}
+
+/// The journal with the wall-clock fields (`at_unix_ms`, `timings`) taken out.
+fn journal_without_times(dir: &Path) -> Vec<serde_json::Value> {
+    let text = fs::read_to_string(dir.join("journal.jsonl")).expect("journal");
+    text.lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).expect("journal line");
+            let o = v.as_object_mut().expect("object");
+            o.remove("at_unix_ms");
+            o.remove("timings");
+            v
+        })
+        .collect()
+}
+
+fn files_under(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out: Vec<(PathBuf, Vec<u8>)> = fs::read_dir(dir)
+        .expect("read dir")
+        .map(|e| e.expect("entry").path())
+        .map(|p| {
+            let bytes = fs::read(&p).expect("read");
+            (PathBuf::from(p.file_name().expect("name")), bytes)
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+#[test]
+fn a_grid_cell_is_identical_with_one_and_two_threads() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (one, two) = (tmp.path().join("one"), tmp.path().join("two"));
+    // One experiment: with two threads its generations are evaluated on two worlds at once.
+    grid(&one, "0.2", "32", 1, 1);
+    let out = grid(&two, "0.2", "32", 1, 2);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("2 threads"));
+    let id = "c0.2-e32-r0-t1";
+    let (a, b) = (one.join(id), two.join(id));
+    let ja = journal_without_times(&a);
+    assert!(ja.len() > 32 * 3, "{} journal lines", ja.len());
+    assert_eq!(ja, journal_without_times(&b));
+    assert_eq!(
+        fs::read(a.join("summary.json")).unwrap(),
+        fs::read(b.join("summary.json")).unwrap()
+    );
+    let (sa, sb) = (
+        files_under(&a.join("evaluations")),
+        files_under(&b.join("evaluations")),
+    );
+    assert_eq!(sa.len(), 32);
+    assert!(sa == sb, "the sample files differ");
+}
+
+#[test]
+fn a_rerun_skips_finished_experiments_and_resumes_an_interrupted_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("g");
+    grid(&out, "0", "16", 2, 2);
+    let (r0, r1) = (out.join("c0-e16-r0-t1"), out.join("c0-e16-r1-t1"));
+    let journal0 = fs::read(r0.join("journal.jsonl")).unwrap();
+    let journal1 = fs::read(r1.join("journal.jsonl")).unwrap();
+    let summary1 = fs::read(r1.join("summary.json")).unwrap();
+
+    // Everything finished: nothing runs, nothing is written.
+    let again = grid(&out, "0", "16", 2, 2);
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(err.contains("2 finished, 0 to run"), "{err}");
+    assert_eq!(fs::read(r0.join("journal.jsonl")).unwrap(), journal0);
+    assert_eq!(fs::read(r1.join("journal.jsonl")).unwrap(), journal1);
+
+    // Run 1 "killed" halfway: its journal is a prefix of lines, no summary yet.
+    let text = String::from_utf8(journal1.clone()).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let half: String = lines[..lines.len() / 2]
+        .iter()
+        .map(|l| format!("{l}\n"))
+        .collect();
+    fs::write(r1.join("journal.jsonl"), half).unwrap();
+    fs::remove_file(r1.join("summary.json")).unwrap();
+    let resumed = grid(&out, "0", "16", 2, 1);
+    let err = String::from_utf8_lossy(&resumed.stderr);
+    assert!(err.contains("1 finished, 1 to run"), "{err}");
+    assert_eq!(fs::read(r0.join("journal.jsonl")).unwrap(), journal0);
+    assert_eq!(fs::read(r1.join("summary.json")).unwrap(), summary1);
+    let text = fs::read_to_string(r1.join("journal.jsonl")).unwrap();
+    assert_eq!(text.matches("\"event\":\"experiment_resumed\"").count(), 1);
+}
+
+fn parse_csv(path: &Path) -> Vec<Vec<String>> {
+    let text = fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let rows: Vec<Vec<String>> = text
+        .lines()
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    assert!(rows.len() > 1, "{}: no data rows", path.display());
+    let width = rows[0].len();
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(
+            r.len(),
+            width,
+            "{}: row {i} has {} fields",
+            path.display(),
+            r.len()
+        );
+    }
+    rows
+}
+
+fn column(rows: &[Vec<String>], name: &str) -> Vec<f64> {
+    let i = rows[0]
+        .iter()
+        .position(|h| h == name)
+        .unwrap_or_else(|| panic!("no column {name}"));
+    rows[1..]
+        .iter()
+        .filter(|r| !r[i].is_empty())
+        .map(|r| {
+            r[i].parse::<f64>()
+                .unwrap_or_else(|e| panic!("{name}: {:?}: {e}", r[i]))
+        })
+        .collect()
+}
+
+#[test]
+fn the_report_of_a_tiny_grid_writes_svg_html_and_csv() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("g");
+    grid(&out, "0,0.1", "16", 2, 2);
+    let report = tmp.path().join("report");
+    let status = Command::new(BIN)
+        .args(["report"])
+        .arg(&out)
+        .arg("--out")
+        .arg(&report)
+        .status()
+        .unwrap();
+    assert!(status.success());
+
+    let html = fs::read_to_string(report.join("index.html")).unwrap();
+    roxmltree::Document::parse(html.trim_start_matches("<!DOCTYPE html>"))
+        .expect("the HTML page is well-formed");
+    let mut svgs: Vec<PathBuf> = fs::read_dir(&report)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "svg"))
+        .collect();
+    svgs.sort();
+    let names: Vec<String> = svgs
+        .iter()
+        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    for want in [
+        "fig7-hypervolume-over-evaluations-e16.svg",
+        "fig8-final-hypervolume-e16.svg",
+        "fig9-hypervolume-vs-complexity.svg",
+        "fig10-parameters-e16.svg",
+        "pareto-e16.svg",
+    ] {
+        assert!(names.iter().any(|n| n == want), "no {want} in {names:?}");
+    }
+    for p in &svgs {
+        let text = fs::read_to_string(p).unwrap();
+        let doc =
+            roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        assert_eq!(doc.root_element().tag_name().name(), "svg");
+        let texts = doc
+            .descendants()
+            .filter(|n| n.has_tag_name("text") && n.text().is_some_and(|t| !t.trim().is_empty()))
+            .count();
+        assert!(texts > 3, "{}: {texts} text labels", p.display());
+        assert!(
+            html.contains(text.trim()),
+            "{} is not inlined in the page",
+            p.display()
+        );
+    }
+
+    let cells = parse_csv(&report.join("cells.csv"));
+    assert_eq!(cells.len(), 3, "two cells");
+    for hv in column(&cells, "mean") {
+        assert!(hv.is_finite() && hv > 0.0, "{hv}");
+    }
+    let exps = parse_csv(&report.join("experiments.csv"));
+    assert_eq!(exps.len(), 5, "four experiments");
+    let hv = parse_csv(&report.join("hypervolume.csv"));
+    assert_eq!(hv.len(), 1 + 4 * 16, "a row per evaluation");
+    let archive = column(&hv, "archive_hypervolume");
+    assert_eq!(archive.len(), 64);
+    // Per experiment, the hypervolume of the evaluations so far never falls.
+    for run in archive.chunks(16) {
+        assert!(run.windows(2).all(|w| w[1] >= w[0]), "{run:?}");
+    }
+    // The population's hypervolume at the end equals the summary's.
+    let finals = column(&exps, "final_hypervolume");
+    assert_eq!(finals.len(), 4);
+    let pop = column(&hv, "population_hypervolume");
+    for f in &finals {
+        assert!(pop.contains(f), "{f} not among {pop:?}");
+    }
+    let params = parse_csv(&report.join("parameters.csv"));
+    assert!(params.len() > 64);
+}
