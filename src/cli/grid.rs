@@ -200,7 +200,7 @@ pub fn run(args: &GridArgs) -> anyhow::Result<()> {
         jobs.push(config);
     }
     // Longest first: the pool then ends with short experiments and little idle time.
-    jobs.sort_by(|a, b| b.evaluations.cmp(&a.evaluations));
+    jobs.sort_by_key(|c| std::cmp::Reverse(c.evaluations));
     let threads = if args.threads == 0 {
         available_threads()
     } else {

@@ -99,7 +99,11 @@ pub fn load_experiment(dir: &Path) -> Result<ExperimentData, SupervisorError> {
                 }
             }
             Entry::EvaluationResult(rec) => pending = Some(rec),
-            Entry::Action { stage, action, .. } if stage == Stage::Result => {
+            Entry::Action {
+                stage: Stage::Result,
+                action,
+                ..
+            } => {
                 let rec = pending.take();
                 if matches!(action, OperatorAction::Continue | OperatorAction::Resume) {
                     if let Some(rec) = rec {
