@@ -2,10 +2,10 @@
 //! list experiments, show one.
 //!
 //! With `--sim` the experiment runs in this process on the simulated robot with the physics world
-//! ([`SimEvaluator`]), as fast as the CPU allows, resets confirmed automatically. The journal is
-//! written with [`Durability::ProcessCrash`] (an fsync per line would cost more than an
-//! evaluation); a killed run resumes all the same when the command is run again with the same
-//! arguments.
+//! ([`ParallelSimEvaluator`]: a fresh `SimEvaluator` per evaluation, `--threads` of them at once),
+//! as fast as the CPU allows, resets confirmed automatically. The journal is written with
+//! [`Durability::ProcessCrash`] (an fsync per line would cost more than an evaluation); a killed
+//! run resumes all the same when the command is run again with the same arguments.
 //!
 //! With `--socket PATH` (the default without `--sim`) the experiment is submitted to the daemon,
 //! which runs it on its robot; this command subscribes to the daemon's events, walks the operator
@@ -19,7 +19,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context as _};
 use dyret::config::DaemonConfig;
-use dyret::control::sim_evaluator::{SimEvaluator, SimEvaluatorConfig};
+use dyret::control::parallel_evaluator::ParallelSimEvaluator;
+use dyret::control::sim_evaluator::SimEvaluatorConfig;
 use dyret::daemon::api::{ErrorKind, Event, Prompt, PromptKind, Request, Response};
 use dyret::daemon::client::{Client, ClientError};
 use dyret::evolution::PAPER_REFERENCE;
@@ -68,6 +69,10 @@ pub struct EvolveArgs {
     /// Evaluation timeout, s (the paper's 10 s; shorter for quick tests).
     #[arg(long, default_value_t = 10.0, hide = true)]
     pub timeout_s: f64,
+    /// Threads evaluating a generation in parallel, one simulated world each (0: all cores).
+    /// The result is the same for any number; runs with morphology use one.
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
     /// Print the summary as JSON on stdout instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -216,8 +221,11 @@ pub fn run(args: &EvolveArgs) -> anyhow::Result<()> {
         view.budget
     );
     let started = Instant::now();
-    let mut robot = SimEvaluator::new(SimEvaluatorConfig::new(args.complexity, args.morphology))
-        .context("bringing up the simulated robot")?;
+    let mut robot = ParallelSimEvaluator::new(
+        SimEvaluatorConfig::new(args.complexity, args.morphology),
+        args.threads,
+    )
+    .context("bringing up the simulated robot")?;
     let mut operator = Progress {
         inner: AutomaticOperator {
             on_fault: OperatorAction::Retry,
@@ -243,12 +251,13 @@ pub fn run(args: &EvolveArgs) -> anyhow::Result<()> {
         print_summary(&summary, &summary_path);
     }
     eprintln!(
-        "{done} evaluations in {elapsed:.1} s ({:.2} evaluations/s)",
+        "{done} evaluations in {elapsed:.1} s ({:.2} evaluations/s, {} threads)",
         if elapsed > 0.0 {
             done as f64 / elapsed
         } else {
             0.0
-        }
+        },
+        if args.morphology { 1 } else { robot.threads() },
     );
     Ok(())
 }
