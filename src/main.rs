@@ -27,7 +27,7 @@ enum Command {
     Gait(cli::gait::GaitArgs),
     /// Find every device on a Dynamixel bus: ID, model, firmware and present state.
     Scan(cli::scan::ScanArgs),
-    /// Run the simulated robot in real time on pseudo-terminals (`--pty`).
+    /// Run the simulated robot in real time on pseudo-terminals (`--pty`), or benchmark it (`bench`).
     #[command(long_about = cli::sim::LONG_ABOUT)]
     Sim(cli::sim::SimArgs),
     /// Run (or resume) an experiment: NSGA-II over gaits, on the simulated robot with `--sim`.

@@ -8,3 +8,4 @@ pub mod fake_experiment;
 pub mod gait;
 pub mod scan;
 pub mod sim;
+pub mod sim_bench;

@@ -22,7 +22,7 @@ use serialport::{SerialPort, TTYPort};
 /// The long help of `dyret sim`.
 pub const LONG_ABOUT: &str = "Runs the simulated DyRET (12 MX servos at IDs 0-11, the actuator \
 board at ID 20 and an MTi-30 IMU) in real time, on the kinematic plant or, with --physics, on the \
-rapier3d world.
+rapier3d world; or, as `dyret sim bench`, measures how fast the whole simulated stack runs.
 
 With --pty, its servo bus and its IMU line are each put on a pseudo-terminal; one JSON line \
 {\"servo_bus\": \"/dev/pts/N\", \"imu\": \"/dev/pts/M\"} is printed on stdout, then the simulator \
@@ -34,14 +34,27 @@ and, unless a host answers WakeUpAck, streams MTData2 at 100 Hz.";
 
 /// Arguments of `dyret sim`.
 #[derive(clap::Args, Debug)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct SimArgs {
-    /// Expose the servo bus and the IMU on pseudo-terminals (the only mode so far).
+    /// `bench`: measure the whole simulated stack instead of serving it.
+    #[command(subcommand)]
+    pub command: Option<SimCommand>,
+    /// Expose the servo bus and the IMU on pseudo-terminals.
     #[arg(long)]
     pub pty: bool,
     /// Put the devices on the rapier3d physics world (the robot standing on the ground, servos
     /// torque-off until the host enables them) instead of the kinematic plant.
     #[arg(long)]
     pub physics: bool,
+}
+
+/// Subcommands of `dyret sim`.
+#[derive(clap::Subcommand, Debug)]
+pub enum SimCommand {
+    /// Walk the paper's default gait on the physics world through the whole byte-level stack
+    /// at 100 Hz as fast as possible; print the real-time factor, µs per physics step and µs
+    /// per control tick, for one world on one thread and for N worlds on N threads.
+    Bench(super::sim_bench::BenchArgs),
 }
 
 /// Polling period while bytes are flowing; bounds the bridge's added latency.
@@ -53,8 +66,11 @@ const ACTIVE_FOR: Duration = Duration::from_millis(100);
 
 /// Runs the command until the process is killed.
 pub fn run(args: &SimArgs) -> anyhow::Result<()> {
+    if let Some(SimCommand::Bench(bench)) = &args.command {
+        return super::sim_bench::run(bench);
+    }
     if !args.pty {
-        anyhow::bail!("only `dyret sim --pty` exists so far");
+        anyhow::bail!("expected `dyret sim --pty [--physics]` or `dyret sim bench`");
     }
     // The MtiHandle (fault injection) is not needed when serving a pty.
     let (robot, _mti) = if args.physics {

@@ -1,0 +1,246 @@
+//! `dyret sim bench`: how fast the whole simulated stack runs.
+//!
+//! The paper's default gait (every gene 0.5 at complexity 0) walks for `--seconds` simulated
+//! seconds on the rapier3d world through the real host code: [`SimEvaluator`] brings the robot
+//! up (ping, Return Delay, torque on, the MTi-30 into measurement) and settles it at the gait's
+//! start pose (not timed); then each 100 Hz tick is [`SimClock::wait_next_tick`] (the world's
+//! physics steps, the emulated servos, actuator board and MTi-30, the USB delivery model) and
+//! [`ControlTick::run`](dyret::control::ControlTick::run) (one Sync Read of the twelve servos'
+//! state block and one Sync Write of their goals on the byte-level bus, every IMU sample decoded
+//! by the `Mti30` driver, the safety checks, the gait).
+//!
+//! Time is measured as this thread's CPU time (`/proc/thread-self/schedstat`; the machine may
+//! be shared) and as wall time: first one world on one thread, then `--worlds` worlds on as
+//! many threads at once.
+
+use std::io::Write;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use dyret::control::sim_evaluator::{SimEvaluator, SimEvaluatorConfig};
+use dyret::control::{Clock, SimClock};
+use dyret::supervisor::{EvalSpec, Evaluator};
+use dyret_sim::world::{PhysicsPlant, WorldConfig};
+
+/// Arguments of `dyret sim bench`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct BenchArgs {
+    /// Worlds run at once, one thread each, for the all-threads figures (default: the number
+    /// of available cores).
+    #[arg(long)]
+    pub worlds: Option<usize>,
+    /// Simulated seconds each world walks.
+    #[arg(long, default_value_t = 10.0)]
+    pub seconds: f64,
+    /// Physics step, ms (default: the world's default step).
+    #[arg(long)]
+    pub dt_ms: Option<f64>,
+    /// Print one JSON line instead of the text report.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The paper's default gait: every gene in the middle of its range, at complexity 0.
+const GENOTYPE: [f64; 16] = [0.5; 16];
+/// The control rate of the bench (100 Hz).
+const PERIOD: Duration = Duration::from_millis(10);
+
+/// CPU time of the calling thread (Linux `/proc/thread-self/schedstat`: ns on the CPU).
+fn thread_cpu() -> Option<Duration> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: u64 = s.split_whitespace().next()?.parse().ok()?;
+    Some(Duration::from_nanos(ns))
+}
+
+/// One world's walk.
+#[derive(Debug, Clone, Copy)]
+struct Walk {
+    wall: Duration,
+    cpu: Option<Duration>,
+    ticks: u64,
+    steps: u64,
+    /// Ground-truth forward (world +y) displacement of the trunk, m.
+    forward_m: f64,
+    lateral_m: f64,
+    fallen: bool,
+}
+
+fn walk(world: &WorldConfig, seconds: f64) -> anyhow::Result<Walk> {
+    let mut config = SimEvaluatorConfig::new(0.0, false);
+    config.world = world.clone();
+    config.period = PERIOD;
+    let mut sim = SimEvaluator::new(config).context("bringing up the simulated robot")?;
+    let spec = EvalSpec {
+        distance_m: f64::INFINITY,
+        timeout_s: seconds,
+    };
+    sim.prepare(&GENOTYPE, &spec)
+        .map_err(|e| anyhow::anyhow!("settling at the start pose: {e:?}"))?;
+    let gait = sim
+        .gait_of(&GENOTYPE)
+        .map_err(|e| anyhow::anyhow!("the default gait: {e:?}"))?;
+    let truth = |sim: &SimEvaluator| {
+        sim.robot()
+            .with_plant_as::<PhysicsPlant, _>(|p| p.ground_truth())
+            .context("the simulated robot has no physics world")
+    };
+    let start = truth(&sim)?;
+    let ticks = (seconds / PERIOD.as_secs_f64()).round() as u64;
+    let mut clock = SimClock::new(sim.robot().clone(), PERIOD);
+    let mut fell = false;
+    let cpu0 = thread_cpu();
+    let t0 = Instant::now();
+    // Tick k's goals are written at t = k·10 ms; the last one is followed by one more 10 ms
+    // of physics, so `ticks` ticks simulate exactly `ticks` × 10 ms.
+    for _ in 0..ticks {
+        let t_s = clock.wait_next_tick();
+        match sim.tick_mut().run(t_s, &gait) {
+            Ok(_) => {}
+            Err(dyret::control::ControlError::Fell { .. }) => fell = true,
+            Err(e) => anyhow::bail!("control tick at {t_s:.2} s: {e}"),
+        }
+    }
+    clock.wait_next_tick();
+    let wall = t0.elapsed();
+    let cpu = match (cpu0, thread_cpu()) {
+        (Some(a), Some(b)) => Some(b.saturating_sub(a)),
+        _ => None,
+    };
+    let end = truth(&sim)?;
+    Ok(Walk {
+        wall,
+        cpu,
+        ticks,
+        steps: (seconds / world.dt_s).round() as u64,
+        forward_m: end.position_m[1] - start.position_m[1],
+        lateral_m: end.position_m[0] - start.position_m[0],
+        fallen: fell || end.fallen,
+    })
+}
+
+fn us_per(d: Duration, n: u64) -> f64 {
+    d.as_secs_f64() * 1e6 / n.max(1) as f64
+}
+
+/// Runs the bench and prints its report.
+pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
+    if !(args.seconds.is_finite() && args.seconds > 0.0) {
+        anyhow::bail!("--seconds {}: expected a positive duration", args.seconds);
+    }
+    let mut world = WorldConfig::default();
+    if let Some(dt_ms) = args.dt_ms {
+        world.dt_s = dt_ms / 1000.0;
+    }
+    // Refuse a bad step before timing anything.
+    PhysicsPlant::dyret(world.clone()).context("the physics world")?;
+    let worlds = args
+        .worlds
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let seconds = args.seconds;
+
+    // One world on this thread (after the others' bring-up noise is gone: it runs first).
+    let one = walk(&world, seconds)?;
+
+    // N worlds on N threads at once.
+    let t0 = Instant::now();
+    let all: Vec<anyhow::Result<Walk>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..worlds)
+            .map(|_| s.spawn(|| walk(&world, seconds)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("bench thread panicked")))
+            })
+            .collect()
+    });
+    let all_wall = t0.elapsed();
+    let all: Vec<Walk> = all.into_iter().collect::<anyhow::Result<_>>()?;
+    // The walks' own loops (bring-up excluded): the slowest one bounds the aggregate.
+    let slowest_wall = all.iter().map(|w| w.wall).max().unwrap_or_default();
+    let cpu_all: Option<Duration> = all.iter().map(|w| w.cpu).sum();
+    let steps_all: u64 = all.iter().map(|w| w.steps).sum();
+    let ticks_all: u64 = all.iter().map(|w| w.ticks).sum();
+    let simulated_all = seconds * worlds as f64;
+
+    let one_time = one.cpu.unwrap_or(one.wall);
+    let rtf = seconds / one_time.as_secs_f64();
+    let rtf_wall = seconds / one.wall.as_secs_f64();
+    let rtf_all = simulated_all / slowest_wall.as_secs_f64();
+    let rtf_all_cpu = cpu_all.map(|c| simulated_all / c.as_secs_f64());
+    let dt_ms = world.dt_s * 1000.0;
+
+    let mut out = std::io::stdout().lock();
+    if args.json {
+        let line = serde_json::json!({
+            "worlds": worlds,
+            "seconds": seconds,
+            "dt_ms": dt_ms,
+            "control_hz": 1.0 / PERIOD.as_secs_f64(),
+            "time_base": if one.cpu.is_some() { "thread_cpu" } else { "wall" },
+            "real_time_factor": rtf,
+            "us_per_step": us_per(one_time, one.steps),
+            "us_per_tick": us_per(one_time, one.ticks),
+            "real_time_factor_wall": rtf_wall,
+            "us_per_step_wall": us_per(one.wall, one.steps),
+            "us_per_tick_wall": us_per(one.wall, one.ticks),
+            "real_time_factor_all_threads": rtf_all,
+            "real_time_factor_per_world_all_threads": rtf_all / worlds as f64,
+            "real_time_factor_per_busy_core_all_threads": rtf_all_cpu,
+            "us_per_step_all_threads": cpu_all.map(|c| us_per(c, steps_all)),
+            "us_per_tick_all_threads": cpu_all.map(|c| us_per(c, ticks_all)),
+            "wall_s_all_threads": all_wall.as_secs_f64(),
+            "distance_m": one.forward_m,
+            "lateral_m": one.lateral_m,
+            "fallen": one.fallen,
+            "distance_m_all_threads": all.iter().map(|w| w.forward_m).collect::<Vec<_>>(),
+        });
+        writeln!(out, "{line}")?;
+        return Ok(());
+    }
+    writeln!(
+        out,
+        "dyret sim bench: the default gait (complexity 0) for {seconds} s simulated, physics step \
+         {dt_ms} ms, 100 Hz control through the whole stack (12 servos + actuator board + MTi-30 \
+         on the byte-level bus)"
+    )?;
+    if let Some(cpu) = one.cpu {
+        writeln!(
+            out,
+            "1 world, 1 thread, CPU time:  real-time factor {:.1}x, {:.2} us/physics step, {:.1} us/control tick",
+            seconds / cpu.as_secs_f64(),
+            us_per(cpu, one.steps),
+            us_per(cpu, one.ticks)
+        )?;
+    }
+    writeln!(
+        out,
+        "1 world, 1 thread, wall time: real-time factor {:.1}x, {:.2} us/physics step, {:.1} us/control tick",
+        rtf_wall,
+        us_per(one.wall, one.steps),
+        us_per(one.wall, one.ticks)
+    )?;
+    writeln!(
+        out,
+        "  walked {:.3} m forward, {:.3} m sideways{}",
+        one.forward_m,
+        one.lateral_m,
+        if one.fallen { ", FELL" } else { "" }
+    )?;
+    writeln!(
+        out,
+        "{worlds} worlds, {worlds} threads, wall time: real-time factor {rtf_all:.1}x in all ({:.1}x per world)",
+        rtf_all / worlds as f64
+    )?;
+    if let (Some(c), Some(r)) = (cpu_all, rtf_all_cpu) {
+        writeln!(
+            out,
+            "{worlds} worlds, {worlds} threads, CPU time:  {r:.1}x real time per busy core, {:.2} us/physics step, {:.1} us/control tick",
+            us_per(c, steps_all),
+            us_per(c, ticks_all)
+        )?;
+    }
+    Ok(())
+}
