@@ -34,7 +34,9 @@ fn sim_bench_json_reports_the_fields_and_the_robot_walks_forward() {
     assert!(distance > 0.02, "walked {distance} m forward in 1 s");
     assert_eq!(v["fallen"].as_bool(), Some(false));
     // Every world walks the same walk (deterministic).
-    let all = v["distance_m_all_threads"].as_array().expect("per-world distances");
+    let all = v["distance_m_all_threads"]
+        .as_array()
+        .expect("per-world distances");
     assert_eq!(all.len(), 2);
     assert!(all.iter().all(|d| d.as_f64() == Some(distance)));
 }

@@ -20,7 +20,7 @@ use anyhow::Context;
 use dyret::control::sim_evaluator::{SimEvaluator, SimEvaluatorConfig};
 use dyret::control::{Clock, SimClock};
 use dyret::supervisor::{EvalSpec, Evaluator};
-use dyret_sim::world::{PhysicsPlant, WorldConfig};
+use dyret_sim::world::{JointModel, PhysicsPlant, WorldConfig};
 
 /// Arguments of `dyret sim bench`.
 #[derive(clap::Args, Debug, Clone)]
@@ -35,9 +35,33 @@ pub struct BenchArgs {
     /// Physics step, ms (default: the world's default step).
     #[arg(long)]
     pub dt_ms: Option<f64>,
+    /// How the legs' joints are simulated (the world's default: multibody).
+    #[arg(long, value_enum)]
+    pub joint_model: Option<JointModelArg>,
     /// Print one JSON line instead of the text report.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `--joint-model`: see `dyret_sim::world::JointModel`.
+#[derive(clap::ValueEnum, Debug, Clone, Copy)]
+pub enum JointModelArg {
+    /// One reduced-coordinate multibody (18 DoF).
+    Multibody,
+    /// A multibody per leg below the coxa, hung on the trunk by impulse joints.
+    Hybrid,
+    /// Twelve impulse joints.
+    Impulse,
+}
+
+impl From<JointModelArg> for JointModel {
+    fn from(m: JointModelArg) -> Self {
+        match m {
+            JointModelArg::Multibody => JointModel::Multibody,
+            JointModelArg::Hybrid => JointModel::Hybrid,
+            JointModelArg::Impulse => JointModel::Impulse,
+        }
+    }
 }
 
 /// The paper's default gait: every gene in the middle of its range, at complexity 0.
@@ -131,6 +155,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     if let Some(dt_ms) = args.dt_ms {
         world.dt_s = dt_ms / 1000.0;
     }
+    if let Some(m) = args.joint_model {
+        world.joint_model = m.into();
+    }
     // Refuse a bad step before timing anything.
     PhysicsPlant::dyret(world.clone()).context("the physics world")?;
     let worlds = args
@@ -179,6 +206,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             "seconds": seconds,
             "dt_ms": dt_ms,
             "control_hz": 1.0 / PERIOD.as_secs_f64(),
+            "joint_model": format!("{:?}", world.joint_model).to_lowercase(),
             "time_base": if one.cpu.is_some() { "thread_cpu" } else { "wall" },
             "real_time_factor": rtf,
             "us_per_step": us_per(one_time, one.steps),
@@ -203,8 +231,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     writeln!(
         out,
         "dyret sim bench: the default gait (complexity 0) for {seconds} s simulated, physics step \
-         {dt_ms} ms, 100 Hz control through the whole stack (12 servos + actuator board + MTi-30 \
-         on the byte-level bus)"
+         {dt_ms} ms ({:?} joints), 100 Hz control through the whole stack (12 servos + actuator board + MTi-30 \
+         on the byte-level bus)",
+        world.joint_model
     )?;
     if let Some(cpu) = one.cpu {
         writeln!(

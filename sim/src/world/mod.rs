@@ -42,12 +42,31 @@
 //!   stiffest P gain of the control table is stable at it, see the tests; the D term is
 //!   explicit, and the largest D gains make the lighter links oscillate at 2 ms). A 5 ms step (two
 //!   per 100 Hz tick) still stands still and keeps the stiffest P gain stable (tested), and is
-//!   what the whole stack needs for ≥ 100× real time (`stack_bench --dt-ms 5`); the scripted walk
+//!   the step at which the whole stack comes closest to 100× real time (see Speed); the scripted walk
 //!   of `physics_bench` then goes 1.327 m instead of 1.241 m at 2 ms and 1.183 m at 1 ms. Steps
 //!   are accumulated from whatever durations [`Plant::step`] is given. One solver iteration: more change nothing
 //!   measurable in the tests on the multibody and cost ~25 µs each. Deterministic: the same
 //!   description, configuration and command sequence give bit-identical trajectories (single
 //!   thread, no `parallel` feature; the seed only drives the start-pose jitter).
+//! - **Speed** (`dyret sim bench`: the paper's default gait at complexity 0 through the whole
+//!   host stack — `SimEvaluator`, `ControlTick`, Sync Read + Sync Write and the `Mti30` driver on
+//!   the byte-level bus — 10 s at 100 Hz; CPU time of the thread on the shared, loaded 2-core
+//!   machine, so the figures move by ±30 % with the other builders' load). At the default 2 ms
+//!   step: 34–51× real time for one world on one thread (39–59 µs per physics step including
+//!   everything, 195–293 µs per control tick), **short of the issue's 100×**. Of a tick, the
+//!   rapier step is ~90 %: the multibody's mass matrix (`Multibody::update_mass_matrix` with
+//!   nalgebra's dense `quadform`/`gemm_tr` over all 18 DoF for each of the 13 links) ~54 %, its
+//!   LU factorisation and solves ~9 %, forward kinematics ~7 %, contacts ~10 %; all our code
+//!   (emulated devices, USB delivery, bus encode/decode, servo model, IMU, host drivers, gait)
+//!   ~8 %, with no heap allocation per tick. Fat LTO with one codegen unit changed nothing
+//!   measurable. A link's body jacobian is non-zero only in its own and its ancestors' columns
+//!   (the trunk's 6 and at most 3 of its leg); computing only those blocks of JᵀMJ
+//!   (`sim/patches/rapier3d-0.36.1-sparse-mass-matrix.patch`, not applied: it needs a patched
+//!   rapier) cut the step by 20–25 % with a bit-identical walk — still not 100×. The
+//!   walk itself hardly depends on the step (bench distance 1.771 m at 1 ms, 1.773 m at 2 ms,
+//!   1.776 m at 4 ms, 1.779 m at 5 ms), and the per-step cost is nearly flat, so the real-time
+//!   factor scales with the step: 18× at 1 ms, 58–65× at 4 ms, 77–90× at 5 ms; the hybrid joint
+//!   model 45× at 2 ms, 77× at 4 ms. The default stays 2 ms because the issue asks for 1–2 ms.
 //!
 //! [`ACTUATOR_SPEED_MM_S`]: crate::plant::ACTUATOR_SPEED_MM_S
 

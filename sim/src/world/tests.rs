@@ -368,8 +368,8 @@ fn compare_joint_models_standing() {
     }
 }
 
-/// The 5 ms step (two per 100 Hz control tick, what `stack_bench --dt-ms 5` needs for ≥ 100×
-/// real time) stands as still and keeps the stiffest P gain stable.
+/// The 5 ms step (two per 100 Hz control tick, the fastest step for `dyret sim bench --dt-ms 5`)
+/// stands as still and keeps the stiffest P gain stable.
 #[test]
 fn a_5_ms_step_stands_still_and_the_stiffest_p_gain_is_stable() {
     let config = WorldConfig {
