@@ -58,15 +58,15 @@
 //!   nalgebra's dense `quadform`/`gemm_tr` over all 18 DoF for each of the 13 links) ~54 %, its
 //!   LU factorisation and solves ~9 %, forward kinematics ~7 %, contacts ~10 %; all our code
 //!   (emulated devices, USB delivery, bus encode/decode, servo model, IMU, host drivers, gait)
-//!   ~8 %, with no heap allocation per tick. Fat LTO with one codegen unit changed nothing
-//!   measurable. A link's body jacobian is non-zero only in its own and its ancestors' columns
+//!   ~8 % (the largest: `wire::Line::send`, frame checks, status encoding, ~1 % each). Fat LTO
+//!   with one codegen unit changed nothing measurable. A link's body jacobian is non-zero only in its own and its ancestors' columns
 //!   (the trunk's 6 and at most 3 of its leg); computing only those blocks of JᵀMJ
 //!   (`sim/patches/rapier3d-0.36.1-sparse-mass-matrix.patch`, not applied: it needs a patched
-//!   rapier) cut the step by 20–25 % with a bit-identical walk — still not 100×. The
+//!   rapier) cut the step by 16–30 % side by side with a bit-identical walk — still not 100×. The
 //!   walk itself hardly depends on the step (bench distance 1.771 m at 1 ms, 1.773 m at 2 ms,
 //!   1.776 m at 4 ms, 1.779 m at 5 ms), and the per-step cost is nearly flat, so the real-time
-//!   factor scales with the step: 18× at 1 ms, 58–65× at 4 ms, 77–90× at 5 ms; the hybrid joint
-//!   model 45× at 2 ms, 77× at 4 ms. The default stays 2 ms because the issue asks for 1–2 ms.
+//!   factor scales with the step: 18–26× at 1 ms, 58–83× at 4 ms, 77–93× at 5 ms; the hybrid
+//!   joint model 45–61× at 2 ms, 77–96× at 4 ms. The default stays 2 ms because the issue asks for 1–2 ms.
 //!
 //! [`ACTUATOR_SPEED_MM_S`]: crate::plant::ACTUATOR_SPEED_MM_S
 
