@@ -12,3 +12,4 @@ pub mod grid;
 pub mod report;
 pub mod scan;
 pub mod sim;
+pub mod sim_bench;
