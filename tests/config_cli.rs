@@ -74,14 +74,18 @@ fn show_prints_the_defaults_as_toml() {
 }
 
 #[test]
-fn calibrate_says_it_is_not_connected_and_touches_nothing() {
+fn calibrate_without_a_configuration_names_the_file_and_touches_nothing() {
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path().join("dyret.json");
-    let (code, _, stderr) = run(&["calibrate", "--output", out.to_str().expect("utf-8")]);
+    let config = dir.path().join("missing.toml");
+    let (code, _, stderr) = run(&[
+        "calibrate",
+        "--output",
+        out.to_str().expect("utf-8"),
+        "--config",
+        config.to_str().expect("utf-8"),
+    ]);
     assert_ne!(code, 0);
-    assert!(
-        stderr.contains("not connected to the servo bus"),
-        "{stderr}"
-    );
+    assert!(stderr.contains("missing.toml"), "{stderr}");
     assert!(!out.exists());
 }
