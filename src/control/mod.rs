@@ -68,14 +68,23 @@ impl WallClock {
 
 impl Clock for WallClock {
     fn wait_next_tick(&mut self) -> f64 {
-        let due = self
-            .period
-            .saturating_mul(u32::try_from(self.ticks).unwrap_or(u32::MAX));
+        let due_of = |ticks: u64| {
+            self.period
+                .saturating_mul(u32::try_from(ticks).unwrap_or(u32::MAX))
+        };
+        let mut due = due_of(self.ticks);
         let elapsed = self.start.elapsed();
         if elapsed < due {
             std::thread::sleep(due - elapsed);
         } else if self.ticks > 0 && elapsed > due + self.period / 2 {
             self.overruns += 1;
+            if elapsed >= due + self.period && !self.period.is_zero() {
+                // Whole periods behind (a stall): skip the missed ticks instead of running the
+                // backlog back to back, so the gait gets the real time, not a compressed one.
+                let now = elapsed.as_nanos() / self.period.as_nanos();
+                self.ticks = u64::try_from(now).unwrap_or(u64::MAX);
+                due = due_of(self.ticks);
+            }
         }
         self.ticks += 1;
         due.as_secs_f64()
@@ -314,12 +323,17 @@ impl<S: Transport, I: Transport> ControlTick<S, I> {
     /// # Errors
     /// A NaN angle (nothing is written) or the bus.
     pub fn write_goals(&mut self, angles_rad: &[f64; JOINT_COUNT]) -> Result<(), ControlError> {
+        // All twelve converted before any is kept: a NaN leaves the last written goals intact.
+        let mut goals = self.goals;
+        let mut clamped = 0;
         for (i, &rad) in angles_rad.iter().enumerate() {
             let goal = self.calibration.rad_to_ticks(Joint::ALL[i], rad)?;
-            self.clamped_goals += u64::from(goal.clamped);
-            self.goals[i] = (self.ids[i], i64::from(goal.ticks.0));
+            clamped += u64::from(goal.clamped);
+            goals[i] = (self.ids[i], i64::from(goal.ticks.0));
         }
-        self.bus.sync_write_field(&mx::GOAL_POSITION, &self.goals)?;
+        self.bus.sync_write_field(&mx::GOAL_POSITION, &goals)?;
+        self.goals = goals;
+        self.clamped_goals += clamped;
         Ok(())
     }
 

@@ -144,10 +144,24 @@ impl ParallelSimEvaluator {
                     if i >= n {
                         break;
                     }
-                    let outcome = evaluate_fresh(config, &genotypes[i], spec);
-                    if let Ok(mut r) = results.lock() {
-                        r[i] = Some(outcome);
-                    }
+                    // A panicking evaluation (a bug) becomes that evaluation's fault instead of
+                    // taking the whole run down when the scope re-raises it.
+                    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        evaluate_fresh(config, &genotypes[i], spec)
+                    }))
+                    .unwrap_or_else(|panic| {
+                        let why = panic
+                            .downcast_ref::<&str>()
+                            .map(|s| (*s).to_owned())
+                            .or_else(|| panic.downcast_ref::<String>().cloned())
+                            .unwrap_or_default();
+                        Precomputed::PrepareFault(EvalFault::Other {
+                            detail: format!("the evaluation panicked: {why}"),
+                        })
+                    });
+                    results
+                        .lock()
+                        .unwrap_or_else(std::sync::PoisonError::into_inner)[i] = Some(outcome);
                     if let Some(f) = notify {
                         f(1);
                     }
@@ -156,12 +170,12 @@ impl ParallelSimEvaluator {
         });
         results
             .into_inner()
-            .unwrap_or_default()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
             .into_iter()
             .map(|r| {
                 r.unwrap_or_else(|| {
                     Precomputed::PrepareFault(EvalFault::Other {
-                        detail: "a worker thread panicked".into(),
+                        detail: "the evaluation did not run".into(),
                     })
                 })
             })

@@ -24,7 +24,6 @@ use std::sync::mpsc::{Receiver, SyncSender, TryRecvError};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use dyret_firmware_protocol::control_table::mx;
 use dyret_sim::SimRobot;
 
 use super::api::{
@@ -34,7 +33,7 @@ use super::api::{
 use super::safety::{Finding, Safety};
 use super::startup;
 use super::timing::TimingStats;
-use crate::actuators::ActuatorBoard;
+use crate::actuators::{ActuatorBoard, ChannelSet};
 use crate::config::DaemonConfig;
 use crate::control::{Clock, ControlTick, Sensed, SimClock, WallClock};
 use crate::gait::{Complexity, Gait, Genotype, JointTargets, LegExtensions};
@@ -43,7 +42,6 @@ use crate::supervisor::SampleRecord;
 use crate::transport::Transport;
 
 /// Dynamixel broadcast ID.
-const BROADCAST_ID: u8 = 0xFE;
 
 /// The rest pose: the default gait (all genes 0.5, complexity 0) at t = 0, legs under the body.
 pub fn rest_pose_rad() -> [f64; JOINT_COUNT] {
@@ -297,6 +295,10 @@ pub struct ControlLoop<S: Transport, I: Transport> {
     lengths_moving: bool,
     actuator_mm: Option<Vec<f64>>,
     now_s: f64,
+    /// A torque-off (e-stop or fault) whose write failed: retried by broadcast every tick.
+    torque_off_pending: bool,
+    /// An e-stop whose broadcast has not gone out yet (its request is still waiting).
+    estop_unconfirmed: bool,
 }
 
 impl<S: Transport, I: Transport> ControlLoop<S, I> {
@@ -341,6 +343,8 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             lengths_moving: false,
             actuator_mm: None,
             now_s: 0.0,
+            torque_off_pending: false,
+            estop_unconfirmed: false,
         }
     }
 
@@ -369,6 +373,27 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
     fn torque(&mut self, on: bool) {
         if let Err(e) = startup::torque(&mut self.tick.bus, &self.ids, on) {
             tracing::warn!(error = %e, on, "torque write failed");
+            if !on {
+                // Never report torque off without it: retry (by broadcast) every tick.
+                self.torque_off_pending = true;
+            }
+        } else if !on {
+            self.torque_off_pending = false;
+        }
+    }
+
+    /// Broadcast Torque Enable 0: every servo (and the board's channel 0, which is safe).
+    fn broadcast_torque_off(&mut self) -> bool {
+        match startup::broadcast_torque_off(&mut self.tick.bus) {
+            Ok(()) => {
+                self.torque_off_pending = false;
+                true
+            }
+            Err(e) => {
+                tracing::error!(error = %e, "torque-off broadcast failed; retrying every tick");
+                self.torque_off_pending = true;
+                false
+            }
         }
     }
 
@@ -413,7 +438,9 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         let now = self.tick_no;
         match command {
             Command::Rest | Command::Torque(true) => {
-                if matches!(self.mode, Mode::CoolingDown) {
+                if matches!(self.mode, Mode::CoolingDown)
+                    || self.safety.is_active(FaultKind::Overheated)
+                {
                     return Self::refuse(
                         ErrorKind::NotAllowed,
                         "cooling down: torque stays off until every servo is at or below the resume temperature",
@@ -422,11 +449,25 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 self.end_walk("stop");
                 let rest = matches!(command, Command::Rest);
                 self.safety.clear(FaultKind::Fall);
-                if rest {
-                    self.profile(true);
-                } else {
-                    // Hold where the joints are.
-                    self.hold_rad = self.sensed.record.joint_position_rad;
+                if matches!(self.mode, Mode::Estopped) {
+                    // The e-stop's broadcast also cleared the board's Channel Enable[0].
+                    if let Err(e) = self.board.enable(&mut self.tick.bus, ChannelSet::ALL, true) {
+                        tracing::warn!(error = %e, "re-enabling the actuator channels failed");
+                    }
+                }
+                // Slowly, whatever the walking profile was.
+                self.profile(true);
+                if !rest {
+                    // Hold where the joints are (a servo that did not answer: its last goal).
+                    let present = self.sensed.record.joint_position_rad;
+                    let last = self.tick.last_goal_ticks_rad();
+                    self.hold_rad = std::array::from_fn(|i| {
+                        if self.sensed.servos[i].answered {
+                            present[i]
+                        } else {
+                            last[i]
+                        }
+                    });
                 }
                 self.torque(true);
                 if rest {
@@ -493,6 +534,12 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 Ok(now)
             }
             Command::SetLegLengths(mm) => {
+                if !matches!(self.mode, Mode::Resting | Mode::Holding | Mode::Idle) {
+                    return Self::refuse(
+                        ErrorKind::NotAllowed,
+                        format!("cannot change leg lengths while {:?}", self.mode.state()),
+                    );
+                }
                 self.board
                     .set_lengths_mm(&mut self.tick.bus, &mm)
                     .map_err(|e| {
@@ -517,7 +564,14 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         match kind {
             FaultKind::Fall => {
                 self.torque(false);
-                self.set_mode(Mode::Faulted, &detail);
+                if matches!(self.mode, Mode::CoolingDown | Mode::Estopped) {
+                    // Torque is already off (a robot without torque sinks and may tilt): keep
+                    // the cool-down or the latch; the fall stays active until `rest`.
+                    self.reason = Some(detail);
+                    self.publish();
+                } else {
+                    self.set_mode(Mode::Faulted, &detail);
+                }
             }
             FaultKind::Overheated => {
                 self.torque(false);
@@ -535,14 +589,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
     }
 
     fn estop(&mut self, source: &str, requested_tick: u64) {
-        // Broadcast Torque Enable 0: every servo (and the board's channel 0, which is safe).
-        if let Err(e) = self
-            .tick
-            .bus
-            .write_field(BROADCAST_ID, &mx::TORQUE_ENABLE, 0)
-        {
-            tracing::error!(error = %e, "e-stop broadcast failed");
-        }
+        let done = self.broadcast_torque_off();
         let invalidated = self.end_walk("e-stop").is_some();
         if invalidated {
             self.emit(Event::Fault {
@@ -552,16 +599,37 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 tick: self.tick_no,
             });
         }
-        self.shared
-            .estop_effective_tick
-            .store(self.tick_no, Ordering::SeqCst);
-        self.shared.estops_done.fetch_add(1, Ordering::SeqCst);
+        if done {
+            self.confirm_estop();
+        } else {
+            self.estop_unconfirmed = true;
+        }
         self.emit(Event::Estop {
             source: source.to_owned(),
             requested_tick,
             effective_tick: self.tick_no,
         });
         self.set_mode(Mode::Estopped, &format!("e-stop ({source})"));
+    }
+
+    /// Takes a pending e-stop request (socket or SIGUSR1) into effect.
+    fn check_estop(&mut self) {
+        if self.shared.estop.swap(false, Ordering::SeqCst) {
+            let requested = self.shared.estop_requested_tick.load(Ordering::SeqCst);
+            self.estop("socket", requested);
+        }
+        if self.shared.estop_signal.swap(false, Ordering::SeqCst) {
+            let now = self.tick_no;
+            self.estop("SIGUSR1", now);
+        }
+    }
+
+    /// The e-stop's torque-off is on the wire: tell the waiting request.
+    fn confirm_estop(&mut self) {
+        self.shared
+            .estop_effective_tick
+            .store(self.tick_no, Ordering::SeqCst);
+        self.shared.estops_done.fetch_add(1, Ordering::SeqCst);
     }
 
     /// One tick. Returns false when the loop should end.
@@ -571,15 +639,6 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         self.tick_no += 1;
         self.now_s = time.t_s;
         self.shared.tick.store(self.tick_no, Ordering::SeqCst);
-        // 2. E-stop first.
-        if self.shared.estop.swap(false, Ordering::SeqCst) {
-            let requested = self.shared.estop_requested_tick.load(Ordering::SeqCst);
-            self.estop("socket", requested);
-        }
-        if self.shared.estop_signal.swap(false, Ordering::SeqCst) {
-            let now = self.tick_no;
-            self.estop("SIGUSR1", now);
-        }
         // 3. Commands.
         let mut shutdown = false;
         loop {
@@ -597,6 +656,13 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     break;
                 }
             }
+        }
+        // 3b. E-stop after the commands, so that a torque-on queued in the same tick cannot undo
+        // it; before any goal is written.
+        self.check_estop();
+        if self.torque_off_pending && self.broadcast_torque_off() && self.estop_unconfirmed {
+            self.estop_unconfirmed = false;
+            self.confirm_estop();
         }
         if shutdown {
             return false;
@@ -635,7 +701,10 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             }
         }
         self.findings = findings;
-        if matches!(self.mode, Mode::CoolingDown) && self.safety.cooled(&self.sensed) {
+        if self.safety.is_active(FaultKind::Overheated)
+            && self.safety.cooled(&self.sensed)
+            && matches!(self.mode, Mode::CoolingDown)
+        {
             self.set_mode(Mode::Idle, "cooled down");
         }
         // 5. Goals.
@@ -711,7 +780,6 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
 
     /// Publishes the status snapshot.
     fn publish(&self) {
-        let cal = self.tick.calibration();
         let torque_on = self.mode.torque_on();
         let servos = (0..JOINT_COUNT)
             .map(|i| {
@@ -728,7 +796,6 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 }
             })
             .collect();
-        let _ = cal;
         let r = &self.sensed.record;
         let walk = match &self.mode {
             Mode::Walking(w) => Some(WalkStatus {
@@ -760,9 +827,12 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             experiment: None,
             prompt: None,
         };
-        if let Ok(mut s) = self.shared.status.lock() {
-            *s = report;
-        }
+        // A panic elsewhere while holding the lock must not freeze the status.
+        *self
+            .shared
+            .status
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = report;
     }
 
     /// Runs until [`Command::Shutdown`] (or every command sender is gone): then the rest pose
@@ -779,6 +849,12 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             let ticks = (3.0 / self.config.control.period().as_secs_f64()) as u32;
             for _ in 0..ticks {
                 self.clock.wait();
+                if self.shared.estop.load(Ordering::SeqCst)
+                    || self.shared.estop_signal.load(Ordering::SeqCst)
+                {
+                    self.check_estop();
+                    break;
+                }
                 self.tick.sense(self.now_s, &mut self.sensed);
                 let _ = self.tick.write_goals(&rest);
                 let near = self
@@ -797,6 +873,17 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         let _ = startup::arm_bus_watchdog(&mut self.tick.bus, &self.ids, 0);
         self.shared.running.store(false, Ordering::SeqCst);
         tracing::info!("control loop stopped");
+    }
+}
+
+impl<S: Transport, I: Transport> Drop for ControlLoop<S, I> {
+    /// A loop that did not end through [`ControlLoop::run`]'s shutdown (a panic unwinding)
+    /// turns torque off by broadcast on its way out and says it is no longer running.
+    fn drop(&mut self) {
+        if self.shared.running.swap(false, Ordering::SeqCst) {
+            tracing::error!("control loop ended abnormally: torque off by broadcast");
+            let _ = startup::broadcast_torque_off(&mut self.tick.bus);
+        }
     }
 }
 

@@ -89,6 +89,7 @@ fn options_of(config: &DaemonConfig) -> StartupOptions {
         home_actuators: true,
         attempts: config.retry.startup_attempts.max(1),
         homing_timeout_s: 120.0,
+        estop: None,
     }
 }
 
@@ -115,7 +116,9 @@ fn start_and_run<S: Transport, I: Transport>(
     truth: Option<GroundTruth>,
     ready: std::sync::mpsc::SyncSender<Result<(), StartupError>>,
 ) {
-    let options = options_of(&config);
+    let mut options = options_of(&config);
+    // SIGUSR1 works from the moment torque goes on (the socket is not up yet).
+    options.estop = Some(shared.estop_signal.clone());
     let devices = match startup::bring_up(bus, open_imu, &calibration, &options, wait) {
         Ok(d) => d,
         Err(e) => {
@@ -125,17 +128,30 @@ fn start_and_run<S: Transport, I: Transport>(
     };
     let mut tick = ControlTick::new(devices.bus, devices.imu, calibration, tick_limits(&config));
     let port = tick.bus.transport().name().to_owned();
-    let reached = startup::move_slowly(
-        &mut tick,
-        &rest_pose_rad(),
-        0.05,
-        Duration::from_secs(10),
-        wait,
-    );
+    let ids = tick.servo_ids();
+    let estop = shared.estop_signal.clone();
+    let reached = if devices.estopped {
+        Ok(false)
+    } else {
+        startup::move_slowly(
+            &mut tick,
+            &rest_pose_rad(),
+            0.05,
+            Duration::from_secs(10),
+            wait,
+            &|| estop.load(std::sync::atomic::Ordering::SeqCst),
+        )
+    };
+    if estop.load(std::sync::atomic::Ordering::SeqCst) {
+        // Torque off now; the loop latches the e-stop at its first tick (the flag stays set).
+        tracing::warn!("e-stop during start-up: torque off");
+        let _ = startup::broadcast_torque_off(&mut tick.bus);
+    }
     match reached {
         Ok(true) => tracing::info!("at the rest pose"),
-        Ok(false) => tracing::warn!("rest pose not reached within 10 s; holding it anyway"),
+        Ok(false) => tracing::warn!("rest pose not reached; holding the present goals"),
         Err(e) => {
+            let _ = startup::torque(&mut tick.bus, &ids, false);
             let _ = ready.send(Err(StartupError::Bus {
                 port,
                 problem: format!("moving to the rest pose: {e}"),
@@ -143,7 +159,6 @@ fn start_and_run<S: Transport, I: Transport>(
             return;
         }
     }
-    let ids = tick.servo_ids();
     if let Err(e) = startup::set_profile_velocity(
         &mut tick.bus,
         &ids,
@@ -152,6 +167,7 @@ fn start_and_run<S: Transport, I: Transport>(
     .and_then(|()| {
         startup::arm_bus_watchdog(&mut tick.bus, &ids, config.servo_settings.bus_watchdog_ms)
     }) {
+        let _ = startup::torque(&mut tick.bus, &ids, false);
         let _ = ready.send(Err(StartupError::Bus {
             port,
             problem: format!("arming the bus watchdog: {e}"),

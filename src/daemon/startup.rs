@@ -17,9 +17,12 @@
 //! rest pose), and [`arm_bus_watchdog`] arms the servos' bus watchdog last: once it is armed the
 //! control loop's traffic must not stop, or the servos hold still by themselves.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 
 use dyret_firmware_protocol::control_table::mx;
+use dyret_firmware_protocol::dynamixel::BROADCAST_ID;
 
 use crate::actuators::{ActuatorBoard, ActuatorError, ChannelSet};
 use crate::config::ServoSettings;
@@ -50,6 +53,10 @@ pub struct StartupOptions {
     pub attempts: u32,
     /// Longest homing, s.
     pub homing_timeout_s: f64,
+    /// The e-stop request (SIGUSR1) checked while start-up waits with torque on: when set,
+    /// torque goes off by broadcast at once and start-up ends early with
+    /// [`Devices::estopped`] (the flag stays set for the control loop to latch).
+    pub estop: Option<Arc<AtomicBool>>,
 }
 
 impl Default for StartupOptions {
@@ -62,6 +69,7 @@ impl Default for StartupOptions {
             home_actuators: false,
             attempts: 3,
             homing_timeout_s: 60.0,
+            estop: None,
         }
     }
 }
@@ -141,6 +149,61 @@ pub struct Devices<S: Transport, I: Transport> {
     pub imu: Mti30<I>,
     /// The actuator board.
     pub board: ActuatorBoard,
+    /// An e-stop arrived during start-up: torque is off, the rest of start-up was skipped.
+    pub estopped: bool,
+}
+
+impl StartupOptions {
+    /// Whether an e-stop has been requested.
+    pub fn estop_requested(&self) -> bool {
+        self.estop
+            .as_ref()
+            .is_some_and(|f| f.load(Ordering::SeqCst))
+    }
+}
+
+/// Broadcast Torque Enable 0 (the e-stop; it also clears the board's Channel Enable[0]).
+///
+/// # Errors
+/// The bus.
+pub fn broadcast_torque_off<S: Transport>(bus: &mut DynamixelBus<S>) -> Result<(), BusError> {
+    bus.write_field(BROADCAST_ID, &mx::TORQUE_ENABLE, 0)
+        .map(|_| ())
+}
+
+/// Writes every servo's present position (clamped to its calibrated limits) as its goal, so
+/// that torque on holds the joints where they are, not at a goal left by an earlier run.
+///
+/// # Errors
+/// The bus, or a servo missing from the reply.
+pub fn hold_present<S: Transport>(
+    bus: &mut DynamixelBus<S>,
+    calibration: &Calibration,
+) -> Result<(), String> {
+    let ids = calibration.servo_ids();
+    let reply = bus
+        .sync_read(
+            mx::PRESENT_POSITION.address,
+            u16::from(mx::PRESENT_POSITION.size),
+            &ids,
+        )
+        .map_err(|e| e.to_string())?;
+    let mut goals = [(0u8, 0i64); JOINT_COUNT];
+    for (i, &id) in ids.iter().enumerate() {
+        let joint = Joint::ALL[i];
+        let raw = match reply.field(id, &mx::PRESENT_POSITION) {
+            Some(Ok(v)) => v,
+            Some(Err(e)) => return Err(format!("servo {id} ({joint}): {e}")),
+            None => return Err(format!("servo {id} ({joint}): no reply")),
+        };
+        let ticks = crate::robot::Ticks(i32::try_from(raw).unwrap_or(i32::MAX));
+        let goal = calibration
+            .rad_to_ticks(joint, calibration.ticks_to_rad(joint, ticks))
+            .map_err(|e| e.to_string())?;
+        goals[i] = (id, i64::from(goal.ticks.0));
+    }
+    bus.sync_write_field(&mx::GOAL_POSITION, &goals)
+        .map_err(|e| e.to_string())
 }
 
 /// Brings the devices up (see the [module docs](self)). `open_imu` opens the MTi-30 into
@@ -239,19 +302,60 @@ pub fn bring_up<S: Transport, I: Transport>(
     if let Some(info) = imu.info() {
         tracing::info!(?info, "IMU measuring");
     }
+    hold_present(&mut bus, calibration).map_err(|problem| StartupError::Bus {
+        port: port.clone(),
+        problem: format!("holding the present pose before torque on: {problem}"),
+    })?;
     torque(&mut bus, &ids, true).map_err(|e| StartupError::Bus {
         port: port.clone(),
         problem: format!("torque on: {e}"),
     })?;
+    // From here on torque is on: any failure turns it off again before reporting.
+    match home(&mut bus, &board, &mut imu, options, &port, wait) {
+        Ok(estopped) => Ok(Devices {
+            bus,
+            imu,
+            board,
+            estopped,
+        }),
+        Err(e) => {
+            if let Err(off) = torque(&mut bus, &ids, false) {
+                tracing::error!(error = %off, "torque off after a failed start-up failed");
+            }
+            Err(e)
+        }
+    }
+}
+
+/// Homes the actuators if asked, keeping the IMU drained; `Ok(true)` when an e-stop cut it
+/// short (torque already off by broadcast).
+fn home<S: Transport, I: Transport>(
+    bus: &mut DynamixelBus<S>,
+    board: &ActuatorBoard,
+    imu: &mut Mti30<I>,
+    options: &StartupOptions,
+    port: &str,
+    wait: &mut dyn FnMut(Duration),
+) -> Result<bool, StartupError> {
+    let board_err = |problem: String| StartupError::Board {
+        id: options.board_id,
+        port: port.to_owned(),
+        problem,
+    };
     if options.home_actuators {
         board
-            .home(&mut bus, ChannelSet::ALL)
+            .home(bus, ChannelSet::ALL)
             .map_err(|e| board_err(format!("homing: {e}")))?;
         let mut scratch: Vec<ImuSample> = Vec::with_capacity(256);
         let mut waited_s = 0.0;
         loop {
+            if options.estop_requested() {
+                tracing::warn!("e-stop during homing: torque off");
+                let _ = broadcast_torque_off(bus);
+                return Ok(true);
+            }
             let status = board
-                .read_status(&mut bus)
+                .read_status(bus)
                 .map_err(|e| board_err(format!("homing: {e}")))?;
             if let Some(c) = status.stuck().iter().next() {
                 return Err(board_err(format!(
@@ -276,7 +380,7 @@ pub fn bring_up<S: Transport, I: Transport>(
         }
         tracing::info!(waited_s, "actuators homed");
     }
-    Ok(Devices { bus, imu, board })
+    Ok(false)
 }
 
 /// Torque on or off on the servos `ids` by ONE Sync Write of Torque Enable (never a broadcast
@@ -333,6 +437,7 @@ pub fn move_slowly<S: Transport, I: Transport>(
     tolerance_rad: f64,
     timeout: Duration,
     wait: &mut dyn FnMut(Duration),
+    stop: &dyn Fn() -> bool,
 ) -> Result<bool, crate::control::ControlError> {
     tick.write_goals(pose_rad)?;
     let cal = tick.calibration().clone();
@@ -357,7 +462,7 @@ pub fn move_slowly<S: Transport, I: Transport>(
         if reached {
             return Ok(true);
         }
-        if waited >= timeout {
+        if waited >= timeout || stop() {
             return Ok(false);
         }
         wait(step);
