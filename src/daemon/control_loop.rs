@@ -41,7 +41,6 @@ use crate::robot::{Joint, JOINT_COUNT};
 use crate::supervisor::SampleRecord;
 use crate::transport::Transport;
 
-
 /// The rest pose: the default gait (all genes 0.5, complexity 0) at t = 0, legs under the body.
 pub fn rest_pose_rad() -> [f64; JOINT_COUNT] {
     let genes = Genotype::uniform(0.5).ok();
