@@ -104,17 +104,28 @@ fn fig7(exps: &[ExperimentData], cells: &[Cell], budget: u64, range: (f64, f64))
     let step = (budget as usize).div_ceil(300).max(1);
     for cell in cells.iter().filter(|c| c.budget == budget) {
         let (mut xs, mut lo, mut hi, mut mean) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        let longest = cell
+        // Only as far as every run of the cell got: a mean over fewer runs further on would jump.
+        // Finished runs only (a run still going would cut the curves short), unless none is.
+        let finished: Vec<usize> = cell
             .runs
             .iter()
+            .copied()
+            .filter(|&i| exps[i].finished)
+            .collect();
+        let runs = if finished.is_empty() {
+            &cell.runs
+        } else {
+            &finished
+        };
+        let longest = runs
+            .iter()
             .map(|&i| exps[i].archive_hv.len())
-            .max()
+            .min()
             .unwrap_or(0);
         let mut k = 0;
         while k < longest {
             let k_at = (k + step - 1).min(longest - 1);
-            let vals: Vec<f64> = cell
-                .runs
+            let vals: Vec<f64> = runs
                 .iter()
                 .filter_map(|&i| exps[i].archive_hv.get(k_at).copied())
                 .collect();
