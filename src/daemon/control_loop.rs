@@ -15,9 +15,19 @@
 //! Mode changes that need other writes (torque on/off by Sync Write to the 12 IDs, Profile
 //! Velocity for slow moves) happen in the tick that handles the command or the fault.
 //!
-//! For issue #8 the command set is open: an evaluation is a walk whose samples are kept
-//! ([`Command::Walk`] already records them) and whose end is answered on a channel; leg lengths
-//! are [`Command::SetLegLengths`].
+//! An experiment's evaluations (issue #8, driven by
+//! [`DaemonEvaluator`](super::evaluator::DaemonEvaluator)) are *jobs* of the loop, each answered
+//! on its own channel when it ends, so the loop never blocks:
+//! - [`Command::PrepareEvaluation`]: wait (a few seconds at most) for a transient fault to
+//!   clear, set the leg lengths and wait until the actuators stop, move slowly to the gait's
+//!   start pose, hold it;
+//! - [`Command::RunEvaluation`]: on the simulator reset the physics world to the start pose (the
+//!   operator's "continue" at the reset prompt stands for the human resetting the robot), hold
+//!   it for [`SETTLE_S`], walk until the ground truth says the distance is walked (when it is
+//!   the position source) or the timeout; the samples (with ground-truth forward/lateral on the
+//!   sim) or the safety fault, as an [`EvalFault`], go back on the channel;
+//! - [`Command::CoolDown`], [`Command::RestartServos`], [`Command::RehomeActuators`]: the
+//!   operator's maintenance actions.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TryRecvError};
@@ -38,12 +48,34 @@ use crate::actuators::ActuatorBoard;
 use crate::config::DaemonConfig;
 use crate::control::{Clock, ControlTick, Sensed, SimClock, WallClock};
 use crate::gait::{Complexity, Gait, Genotype, JointTargets, LegExtensions};
+use crate::actuators::ChannelSet;
 use crate::robot::{Joint, JOINT_COUNT};
-use crate::supervisor::SampleRecord;
+use crate::supervisor::{EvalFault, EvalSpec, SampleRecord};
 use crate::transport::Transport;
 
 /// Dynamixel broadcast ID.
 const BROADCAST_ID: u8 = 0xFE;
+
+/// Holding the start pose before an evaluation's walk (after the reset), s.
+pub const SETTLE_S: f64 = 0.5;
+
+/// Longest wait in [`Command::PrepareEvaluation`] for an active fault to clear, s (loop time).
+pub const PREPARE_FAULT_WAIT_S: f64 = 3.0;
+
+/// Longest slow move to the start pose, s (loop time).
+pub const PREPARE_POSE_S: f64 = 5.0;
+
+/// After [`Command::RestartServos`]: time for the servos to boot before they are configured, s.
+pub const REBOOT_WAIT_S: f64 = 0.5;
+
+/// Longest homing of the actuators, s (loop time; the longest stroke at 1 mm/s with a margin).
+pub const HOMING_TIMEOUT_S: f64 = 150.0;
+
+/// Where a job's end is answered.
+pub type JobDone = SyncSender<Result<(), EvalFault>>;
+
+/// Where an evaluation's samples (or its fault) are answered.
+pub type EvaluationDone = SyncSender<Result<Vec<SampleRecord>, EvalFault>>;
 
 /// The rest pose: the default gait (all genes 0.5, complexity 0) at t = 0, legs under the body.
 pub fn rest_pose_rad() -> [f64; JOINT_COUNT] {
@@ -192,8 +224,50 @@ pub enum Command {
     },
     /// Stop walking, hold the present goals.
     Stop,
-    /// Actuator lengths, mm (8 channels: femur, tibia per leg) — "prepare evaluation" of #8.
+    /// Actuator lengths, mm (8 channels: femur, tibia per leg).
     SetLegLengths([f64; 8]),
+    /// An experiment's evaluation, first half: wait briefly for an active fault to clear, the
+    /// leg lengths (if any) and wait for the actuators, then slowly to the gait's start pose and
+    /// hold it. Answered on `done`.
+    PrepareEvaluation {
+        /// The gait (its pose at t = 0 is the start pose).
+        gait: Box<Gait>,
+        /// Actuator lengths, mm, or `None` to leave them.
+        lengths_mm: Option<[f64; 8]>,
+        /// Gets the end.
+        done: JobDone,
+    },
+    /// An experiment's evaluation, second half: reset the simulated world to the start pose
+    /// (on the sim), settle, walk until the distance (if `stop_at_distance`) or the timeout of
+    /// `spec`. Answered on `done` with the samples or the fault.
+    RunEvaluation {
+        /// The gait.
+        gait: Box<Gait>,
+        /// Distance and timeout.
+        spec: EvalSpec,
+        /// End at `spec.distance_m` by the ground truth (the simulator's).
+        stop_at_distance: bool,
+        /// For the status (experiment and candidate).
+        label: String,
+        /// Gets the samples or the fault.
+        done: EvaluationDone,
+    },
+    /// Torque off until every servo is at or below the resume temperature; answered then.
+    CoolDown {
+        /// Gets the end.
+        done: JobDone,
+    },
+    /// Reboot every servo, configure it again (return delay, status level, gains, profile,
+    /// bus watchdog), torque on holding the present pose; answered then.
+    RestartServos {
+        /// Gets the end.
+        done: JobDone,
+    },
+    /// Home the linear actuators again; answered when they are homed.
+    RehomeActuators {
+        /// Gets the end.
+        done: JobDone,
+    },
     /// Rest pose, torque off, leave the loop.
     Shutdown,
 }
@@ -248,6 +322,41 @@ struct Walk {
     approach_until_s: f64,
     start_y: Option<f64>,
     samples: Vec<SampleRecord>,
+    /// An experiment's evaluation.
+    eval: Option<EvalRun>,
+}
+
+#[derive(Debug)]
+struct EvalRun {
+    /// End at this forward distance (ground truth), m.
+    distance_m: Option<f64>,
+    /// Ground-truth (x, y) at t = 0.
+    start_xy: Option<[f64; 2]>,
+    label: String,
+    done: EvaluationDone,
+}
+
+#[derive(Debug)]
+enum JobKind {
+    Prepare {
+        start_rad: [f64; JOINT_COUNT],
+        lengths: bool,
+        clear_until_s: f64,
+        pose_until_s: Option<f64>,
+    },
+    CoolDown,
+    Restart {
+        at_s: f64,
+    },
+    Rehome {
+        until_s: f64,
+    },
+}
+
+#[derive(Debug)]
+struct Job {
+    kind: JobKind,
+    done: JobDone,
 }
 
 impl Mode {
@@ -269,6 +378,10 @@ impl Mode {
 
 /// Ground truth (x, y, z of the trunk, m) when the backend has one (the simulator).
 pub type GroundTruth = Box<dyn Fn() -> Option<[f64; 3]> + Send>;
+
+/// Puts the robot at a pose (joint angles, rad), upright on the ground, when the backend can
+/// (the simulator: `PhysicsPlant::reset_to`). What a person resetting the robot does.
+pub type WorldReset = Box<dyn Fn(&[f64; JOINT_COUNT]) + Send>;
 
 /// The running loop (see the [module docs](self)).
 pub struct ControlLoop<S: Transport, I: Transport> {
@@ -297,6 +410,8 @@ pub struct ControlLoop<S: Transport, I: Transport> {
     lengths_moving: bool,
     actuator_mm: Option<Vec<f64>>,
     now_s: f64,
+    job: Option<Job>,
+    world_reset: Option<WorldReset>,
 }
 
 impl<S: Transport, I: Transport> ControlLoop<S, I> {
@@ -341,6 +456,209 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             lengths_moving: false,
             actuator_mm: None,
             now_s: 0.0,
+            job: None,
+            world_reset: None,
+        }
+    }
+
+    /// With a way to reset the (simulated) world before an evaluation.
+    pub fn with_world_reset(mut self, reset: Option<WorldReset>) -> Self {
+        self.world_reset = reset;
+        self
+    }
+
+    /// The safety fault of `kind` as an evaluation fault.
+    fn eval_fault(&self, kind: FaultKind, detail: &str) -> EvalFault {
+        let r = &self.sensed.record;
+        match kind {
+            FaultKind::Fall => EvalFault::Fell,
+            FaultKind::Overheated => {
+                let (i, t) = r
+                    .joint_temperature_c
+                    .iter()
+                    .copied()
+                    .enumerate()
+                    .fold((0, f64::MIN), |a, (i, t)| if t > a.1 { (i, t) } else { a });
+                EvalFault::Overheated {
+                    joint: self.ids[i],
+                    temperature_c: t,
+                }
+            }
+            FaultKind::Voltage => EvalFault::Voltage {
+                volts: self
+                    .sensed
+                    .servos
+                    .iter()
+                    .filter(|s| s.answered)
+                    .map(|s| s.voltage_v)
+                    .fold(f64::MAX, f64::min),
+            },
+            FaultKind::Communication => EvalFault::CommFailure {
+                detail: detail.to_owned(),
+            },
+            FaultKind::ImuStale => EvalFault::ImuStale,
+            FaultKind::StuckActuator => EvalFault::StuckActuator {
+                actuator: detail
+                    .split_whitespace()
+                    .nth(1)
+                    .and_then(|n| n.parse().ok())
+                    .unwrap_or(0),
+            },
+            FaultKind::HardwareAlert => EvalFault::Other {
+                detail: format!("hardware alert: {detail}"),
+            },
+            FaultKind::Other => EvalFault::Other {
+                detail: detail.to_owned(),
+            },
+        }
+    }
+
+    /// The first active safety fault, as an evaluation fault.
+    fn active_fault(&self) -> Option<EvalFault> {
+        let reason = self.safety.active_reason()?.to_owned();
+        let kind = [
+            FaultKind::Fall,
+            FaultKind::Overheated,
+            FaultKind::Communication,
+            FaultKind::ImuStale,
+            FaultKind::HardwareAlert,
+            FaultKind::Voltage,
+            FaultKind::StuckActuator,
+        ]
+        .into_iter()
+        .find(|k| self.safety.is_active(*k))
+        .unwrap_or(FaultKind::Other);
+        Some(self.eval_fault(kind, &reason))
+    }
+
+    /// Ends the running job (if any) with `result`.
+    fn end_job(&mut self, result: Result<(), EvalFault>) {
+        if let Some(job) = self.job.take() {
+            let _ = job.done.try_send(result);
+        }
+    }
+
+    /// The start pose of `gait` (its angles at t = 0), clamped to the calibrated limits as every
+    /// goal is.
+    fn start_pose(&self, gait: &Gait) -> [f64; JOINT_COUNT] {
+        let mut targets = JointTargets::default();
+        gait.targets(0.0, &mut targets);
+        let cal = self.tick.calibration();
+        std::array::from_fn(|i| {
+            let joint = Joint::ALL[i];
+            match cal.rad_to_ticks(joint, targets.joints_rad[i]) {
+                Ok(goal) => cal.ticks_to_rad(joint, goal.ticks),
+                Err(_) => self.rest_rad[i],
+            }
+        })
+    }
+
+    /// Configures every servo again after a reboot (as start-up does), torque on.
+    fn reconfigure_servos(&mut self) -> Result<(), EvalFault> {
+        let s = self.config.servo_settings.clone();
+        let comm = |id: u8, e: crate::dynamixel::BusError| EvalFault::CommFailure {
+            detail: format!("configuring servo {id} after the reboot: {e}"),
+        };
+        for (i, &id) in self.ids.iter().enumerate() {
+            let kind = Joint::ALL[i].kind;
+            let bus = &mut self.tick.bus;
+            bus.set_return_delay(id, Duration::from_micros(u64::from(s.return_delay_us)))
+                .map_err(|e| comm(id, e))?;
+            bus.set_status_return_level(id, s.status_return_level)
+                .map_err(|e| comm(id, e))?;
+            for (field, value) in [
+                (&mx::POSITION_P_GAIN, s.position_p_gain.get(kind)),
+                (&mx::POSITION_I_GAIN, s.position_i_gain.get(kind)),
+                (&mx::POSITION_D_GAIN, s.position_d_gain.get(kind)),
+            ] {
+                bus.write_field(id, field, i64::from(value))
+                    .map_err(|e| comm(id, e))?;
+            }
+        }
+        startup::set_profile_velocity(
+            &mut self.tick.bus,
+            &self.ids,
+            s.slow_move_profile_velocity_rpm,
+        )
+        .and_then(|()| startup::arm_bus_watchdog(&mut self.tick.bus, &self.ids, s.bus_watchdog_ms))
+        .and_then(|()| startup::torque(&mut self.tick.bus, &self.ids, true))
+        .map_err(|e| EvalFault::CommFailure {
+            detail: format!("after the reboot: {e}"),
+        })
+    }
+
+    /// Advances the running job by one tick.
+    fn run_job(&mut self) {
+        let Some(job) = self.job.as_mut() else {
+            return;
+        };
+        let now = self.now_s;
+        match &mut job.kind {
+            JobKind::Prepare {
+                start_rad,
+                lengths,
+                clear_until_s,
+                pose_until_s,
+            } => {
+                let start = *start_rad;
+                if self.safety.active_reason().is_some() {
+                    if now >= *clear_until_s {
+                        let fault = self.active_fault();
+                        self.end_job(Err(fault.unwrap_or(EvalFault::Other {
+                            detail: "a safety fault is active".into(),
+                        })));
+                    }
+                    return;
+                }
+                if *lengths && self.lengths_moving {
+                    return;
+                }
+                match *pose_until_s {
+                    None => {
+                        *pose_until_s = Some(now + PREPARE_POSE_S);
+                        self.hold_rad = start;
+                    }
+                    Some(until) => {
+                        self.hold_rad = start;
+                        let near = self
+                            .sensed
+                            .record
+                            .joint_position_rad
+                            .iter()
+                            .zip(start.iter())
+                            .all(|(q, g)| (q - g).abs() < 0.05);
+                        if near || now >= until {
+                            if !near {
+                                tracing::warn!("start pose not reached; holding it anyway");
+                            }
+                            self.end_job(Ok(()));
+                        }
+                    }
+                }
+            }
+            JobKind::CoolDown => {
+                if !matches!(self.mode, Mode::CoolingDown) {
+                    self.end_job(Ok(()));
+                }
+            }
+            JobKind::Restart { at_s } => {
+                if now >= *at_s {
+                    let r = self.reconfigure_servos();
+                    self.safety.clear(FaultKind::HardwareAlert);
+                    if r.is_ok() {
+                        self.hold_rad = self.sensed.record.joint_position_rad;
+                        self.set_mode(Mode::Holding, "servos restarted");
+                    }
+                    self.end_job(r);
+                }
+            }
+            JobKind::Rehome { until_s } => {
+                if now >= *until_s {
+                    self.end_job(Err(EvalFault::Other {
+                        detail: format!("actuators still homing after {HOMING_TIMEOUT_S} s"),
+                    }));
+                }
+            }
         }
     }
 
@@ -388,21 +706,46 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         self.truth.as_ref().and_then(|f| f()).map(|p| p[1])
     }
 
-    /// Ends a running walk (event), returning its samples.
+    /// Ends a running walk (event), returning its samples; an evaluation's end, with the
+    /// interruption as its fault. Any job running ends too.
     fn end_walk(&mut self, reason: &str) -> Option<Vec<SampleRecord>> {
+        let fault = EvalFault::Other {
+            detail: format!("interrupted: {reason}"),
+        };
+        self.end_job(Err(fault.clone()));
+        self.end_walk_with(reason, Some(fault))
+    }
+
+    /// Ends a running walk (event); an evaluation's samples go to its channel (`fault`: `None`
+    /// when it ran to its end), else they are returned.
+    fn end_walk_with(
+        &mut self,
+        reason: &str,
+        fault: Option<EvalFault>,
+    ) -> Option<Vec<SampleRecord>> {
         let Mode::Walking(w) = &mut self.mode else {
             return None;
         };
         let elapsed_s = w.t0_s.map_or(0.0, |t0| self.now_s - t0);
         let start_y = w.start_y;
         let samples = std::mem::take(&mut w.samples);
+        let eval = w.eval.take();
         let distance_m = start_y.and_then(|y0| self.truth_y().map(|y| y - y0));
         self.emit(Event::WalkEnded {
             elapsed_s,
             distance_m,
             reason: reason.to_owned(),
         });
-        Some(samples)
+        match eval {
+            Some(e) => {
+                let _ = e.done.try_send(match fault {
+                    None => Ok(samples),
+                    Some(f) => Err(f),
+                });
+                Some(Vec::new())
+            }
+            None => Some(samples),
+        }
     }
 
     fn refuse(kind: ErrorKind, msg: impl Into<String>) -> Result<u64, ApiError> {
@@ -469,6 +812,9 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 if let Some(r) = self.safety.active_reason() {
                     return Self::refuse(ErrorKind::NotAllowed, format!("fault active: {r}"));
                 }
+                if self.job.is_some() {
+                    return Self::refuse(ErrorKind::NotAllowed, "an experiment is using the robot");
+                }
                 // Approach the gait's start pose slowly, then walk.
                 self.profile(true);
                 let period_s = self.config.control.period().as_secs_f64();
@@ -481,12 +827,14 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     approach_until_s: self.now_s + 1.5,
                     start_y: None,
                     samples: Vec::with_capacity(rate.min(200_000)),
+                    eval: None,
                 };
                 self.set_mode(Mode::Walking(Box::new(walk)), "walk");
                 Ok(now)
             }
             Command::Stop => {
-                if self.end_walk("stop").is_some() {
+                let had_job = self.job.is_some();
+                if self.end_walk("stop").is_some() || had_job {
                     self.hold_rad = self.tick.last_goal_ticks_rad();
                     self.set_mode(Mode::Holding, "stop");
                 }
@@ -501,12 +849,176 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 self.lengths_moving = true;
                 Ok(now)
             }
+            Command::PrepareEvaluation {
+                gait,
+                lengths_mm,
+                done,
+            } => {
+                let refused = match self.mode {
+                    _ if self.job.is_some() => Some(EvalFault::Other {
+                        detail: "another job is running".into(),
+                    }),
+                    Mode::Estopped => Some(EvalFault::EStop),
+                    Mode::CoolingDown => Some(self.eval_fault(
+                        FaultKind::Overheated,
+                        self.reason.as_deref().unwrap_or("cooling down"),
+                    )),
+                    Mode::Walking(_) => Some(EvalFault::Other {
+                        detail: "walking".into(),
+                    }),
+                    _ => None,
+                };
+                if let Some(fault) = refused {
+                    let _ = done.try_send(Err(fault));
+                    return Ok(now);
+                }
+                let start_rad = self.start_pose(&gait);
+                // A fall is over once the robot is prepared again (the operator resets it).
+                self.safety.clear(FaultKind::Fall);
+                if let Some(mm) = lengths_mm {
+                    if let Err(e) = self.board.set_lengths_mm(&mut self.tick.bus, &mm) {
+                        let _ = done.try_send(Err(EvalFault::CommFailure {
+                            detail: format!("actuator board: {e}"),
+                        }));
+                        return Ok(now);
+                    }
+                    self.lengths_moving = true;
+                }
+                if !self.mode.torque_on() {
+                    self.hold_rad = self.sensed.record.joint_position_rad;
+                }
+                self.profile(true);
+                self.torque(true);
+                self.job = Some(Job {
+                    kind: JobKind::Prepare {
+                        start_rad,
+                        lengths: lengths_mm.is_some(),
+                        clear_until_s: self.now_s + PREPARE_FAULT_WAIT_S,
+                        pose_until_s: None,
+                    },
+                    done,
+                });
+                self.set_mode(Mode::Holding, "preparing an evaluation");
+                Ok(now)
+            }
+            Command::RunEvaluation {
+                gait,
+                spec,
+                stop_at_distance,
+                label,
+                done,
+            } => {
+                let refused = match self.mode {
+                    _ if self.job.is_some() => Some(EvalFault::Other {
+                        detail: "another job is running".into(),
+                    }),
+                    Mode::Estopped => Some(EvalFault::EStop),
+                    Mode::Resting | Mode::Holding => self.active_fault(),
+                    _ => Some(EvalFault::Other {
+                        detail: format!("cannot walk while {:?}", self.mode.state()),
+                    }),
+                };
+                if let Some(fault) = refused {
+                    let _ = done.try_send(Err(fault));
+                    return Ok(now);
+                }
+                let start = self.start_pose(&gait);
+                if let Some(reset) = &self.world_reset {
+                    // The operator confirmed the reset: on the sim, the world is reset.
+                    reset(&start);
+                    let _ = self.tick.drain_imu();
+                    self.safety.clear(FaultKind::Fall);
+                }
+                self.hold_rad = start;
+                self.profile(true);
+                let period_s = self.config.control.period().as_secs_f64();
+                let n = (spec.timeout_s / period_s).ceil() as usize + 8;
+                let walk = Walk {
+                    gait: *gait,
+                    complexity: 0.0,
+                    duration_s: spec.timeout_s,
+                    t0_s: None,
+                    approach_until_s: self.now_s + SETTLE_S,
+                    start_y: None,
+                    samples: Vec::with_capacity(n.min(200_000)),
+                    eval: Some(EvalRun {
+                        distance_m: stop_at_distance.then_some(spec.distance_m),
+                        start_xy: None,
+                        label,
+                        done,
+                    }),
+                };
+                self.set_mode(Mode::Walking(Box::new(walk)), "evaluation");
+                Ok(now)
+            }
+            Command::CoolDown { done } => {
+                self.end_walk("cool-down");
+                if !matches!(self.mode, Mode::CoolingDown) {
+                    self.torque(false);
+                    self.set_mode(Mode::CoolingDown, "cool-down (operator)");
+                }
+                self.job = Some(Job {
+                    kind: JobKind::CoolDown,
+                    done,
+                });
+                Ok(now)
+            }
+            Command::RestartServos { done } => {
+                self.end_walk("restart servos");
+                if matches!(self.mode, Mode::Estopped) {
+                    let _ = done.try_send(Err(EvalFault::EStop));
+                    return Ok(now);
+                }
+                self.torque(false);
+                for &id in &self.ids {
+                    if let Err(e) = self.tick.bus.reboot(id) {
+                        tracing::warn!(id, error = %e, "reboot");
+                    }
+                }
+                self.set_mode(Mode::Idle, "restarting the servos");
+                self.job = Some(Job {
+                    kind: JobKind::Restart {
+                        at_s: self.now_s + REBOOT_WAIT_S,
+                    },
+                    done,
+                });
+                Ok(now)
+            }
+            Command::RehomeActuators { done } => {
+                self.end_walk("re-home actuators");
+                if let Err(e) = self.board.home(&mut self.tick.bus, ChannelSet::ALL) {
+                    let _ = done.try_send(Err(EvalFault::CommFailure {
+                        detail: format!("actuator board: {e}"),
+                    }));
+                    return Ok(now);
+                }
+                self.lengths_moving = true;
+                self.job = Some(Job {
+                    kind: JobKind::Rehome {
+                        until_s: self.now_s + HOMING_TIMEOUT_S,
+                    },
+                    done,
+                });
+                Ok(now)
+            }
             Command::Shutdown => Ok(now),
         }
     }
 
     fn fault(&mut self, kind: FaultKind, detail: String) {
-        let invalidated = self.end_walk(&format!("fault: {detail}")).is_some();
+        let eval_fault = self.eval_fault(kind, &detail);
+        let invalidated = self
+            .end_walk_with(&format!("fault: {detail}"), Some(eval_fault.clone()))
+            .is_some();
+        // A preparation waits for a transient fault to clear; not for torque off.
+        if matches!(kind, FaultKind::Fall | FaultKind::Overheated)
+            && matches!(
+                self.job.as_ref().map(|j| &j.kind),
+                Some(JobKind::Prepare { .. })
+            )
+        {
+            self.end_job(Err(eval_fault));
+        }
         tracing::warn!(?kind, detail, invalidated, "safety fault");
         self.emit(Event::Fault {
             fault: kind,
@@ -543,7 +1055,8 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         {
             tracing::error!(error = %e, "e-stop broadcast failed");
         }
-        let invalidated = self.end_walk("e-stop").is_some();
+        self.end_job(Err(EvalFault::EStop));
+        let invalidated = self.end_walk_with("e-stop", Some(EvalFault::EStop)).is_some();
         if invalidated {
             self.emit(Event::Fault {
                 fault: FaultKind::Other,
@@ -616,7 +1129,16 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             match self.board.read_status(&mut self.tick.bus) {
                 Ok(status) => {
                     self.safety.check_board(&status, &mut findings);
-                    self.lengths_moving = !status.moving().is_empty();
+                    self.lengths_moving =
+                        !status.moving().is_empty() || !status.homing().is_empty();
+                    if matches!(
+                        self.job.as_ref().map(|j| &j.kind),
+                        Some(JobKind::Rehome { .. })
+                    ) && status.homing().is_empty()
+                        && status.homed == ChannelSet::ALL
+                    {
+                        self.end_job(Ok(()));
+                    }
                     self.actuator_mm = Some(status.length_mm.to_vec());
                 }
                 Err(e) => tracing::debug!(error = %e, "board status read failed"),
@@ -638,6 +1160,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         if matches!(self.mode, Mode::CoolingDown) && self.safety.cooled(&self.sensed) {
             self.set_mode(Mode::Idle, "cooled down");
         }
+        self.run_job();
         // 5. Goals.
         let goals = self.goals(t_s);
         if let Err(e) = self.tick.write_goals(&goals) {
@@ -670,9 +1193,14 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                             .iter()
                             .zip(targets.joints_rad.iter())
                             .all(|(q, g)| (q - g).abs() < 0.05);
-                        if near || t_s >= w.approach_until_s {
+                        // An evaluation settles at its start pose for the whole approach.
+                        if (near && w.eval.is_none()) || t_s >= w.approach_until_s {
                             w.t0_s = Some(t_s);
-                            w.start_y = self.truth.as_ref().and_then(|f| f()).map(|p| p[1]);
+                            let truth = self.truth.as_ref().and_then(|f| f());
+                            w.start_y = truth.map(|p| p[1]);
+                            if let Some(e) = &mut w.eval {
+                                e.start_xy = truth.map(|p| [p[0], p[1]]);
+                            }
                             let s = &self.config.servo_settings;
                             let _ = startup::set_profile_velocity(
                                 &mut self.tick.bus,
@@ -684,12 +1212,24 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     Some(t0) => {
                         let gt = t_s - t0;
                         w.gait.targets(gt, &mut targets);
+                        let mut forward = None;
                         if w.samples.len() < w.samples.capacity() {
                             let mut r = self.sensed.record.clone();
                             r.time_s = gt;
+                            if let Some([x0, y0]) = w.eval.as_ref().and_then(|e| e.start_xy) {
+                                if let Some(p) = self.truth.as_ref().and_then(|f| f()) {
+                                    r.forward_m = Some(p[1] - y0);
+                                    r.lateral_m = Some(p[0] - x0);
+                                    forward = Some(p[1] - y0);
+                                }
+                            }
                             w.samples.push(r);
                         }
-                        if gt >= w.duration_s {
+                        let far = match (forward, w.eval.as_ref().and_then(|e| e.distance_m)) {
+                            (Some(f), Some(d)) => f >= d,
+                            _ => false,
+                        };
+                        if gt >= w.duration_s || far {
                             walk_done = true;
                         }
                     }
@@ -702,7 +1242,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             }
         };
         if walk_done {
-            self.end_walk("done");
+            self.end_walk_with("done", None);
             self.hold_rad = goals;
             self.set_mode(Mode::Holding, "walk done");
         }
@@ -735,7 +1275,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 complexity: w.complexity,
                 elapsed_s: w.t0_s.map_or(0.0, |t0| self.now_s - t0),
                 duration_s: w.duration_s,
-                evaluation: None,
+                evaluation: w.eval.as_ref().map(|e| e.label.clone()),
             }),
             _ => None,
         };
@@ -770,7 +1310,8 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
     pub fn run(mut self) {
         self.publish();
         while self.step() {}
-        self.end_walk("shutdown");
+        self.end_job(Err(EvalFault::Interrupted));
+        self.end_walk_with("shutdown", Some(EvalFault::Interrupted));
         let was_on = self.mode.torque_on();
         self.set_mode(Mode::Resting, "shutdown");
         if was_on {

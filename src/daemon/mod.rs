@@ -2,11 +2,12 @@
 //! on its own thread ([`control_loop`]), its safety rules ([`safety`]) and timing statistics
 //! ([`timing`]), the [`Service`](api::Service) the socket calls ([`service`]), the socket server
 //! ([`socket`]) and its client ([`client`]), the operator of experiments run by the daemon
-//! ([`operator`]), assembling it all ([`run`]) and systemd integration ([`notify`]).
+//! ([`operator`]) and its robot ([`evaluator`]), assembling it all ([`run`]) and systemd integration ([`notify`]).
 
 pub mod api;
 pub mod client;
 pub mod control_loop;
+pub mod evaluator;
 pub mod notify;
 pub mod operator;
 pub mod run;

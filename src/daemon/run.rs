@@ -9,12 +9,12 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use dyret_sim::devices::mti::{MtiConfig, MtiHandle};
-use dyret_sim::world::{PhysicsPlant, WorldConfig};
+use dyret_sim::world::{PhysicsPlant, StartPose, WorldConfig};
 use dyret_sim::{SimConfig, SimRobot};
 
 use super::api::{LoopTiming, RobotState, StatusReport};
 use super::control_loop::{
-    rest_pose_rad, Command, ControlLoop, GroundTruth, LoopClock, Shared, SimSpeed,
+    rest_pose_rad, Command, ControlLoop, GroundTruth, LoopClock, Shared, SimSpeed, WorldReset,
 };
 use super::service::DaemonService;
 use super::startup::{self, StartupError, StartupOptions};
@@ -113,6 +113,7 @@ fn start_and_run<S: Transport, I: Transport>(
     events: tokio::sync::broadcast::Sender<super::api::Event>,
     commands: std::sync::mpsc::Receiver<super::control_loop::Envelope>,
     truth: Option<GroundTruth>,
+    world_reset: Option<WorldReset>,
     ready: std::sync::mpsc::SyncSender<Result<(), StartupError>>,
 ) {
     let options = options_of(&config);
@@ -169,7 +170,8 @@ fn start_and_run<S: Transport, I: Transport>(
         events,
         commands,
         truth,
-    );
+    )
+    .with_world_reset(world_reset);
     let _ = ready.send(Ok(()));
     lp.run();
 }
@@ -194,7 +196,10 @@ fn parts(backend: &str, config: &DaemonConfig, estop_signal: Arc<AtomicBool>) ->
     });
     let (events, _) = tokio::sync::broadcast::channel(1024);
     let (tx, commands) = sync_channel(16);
-    let service = Arc::new(DaemonService::new(tx, shared.clone(), events.clone()));
+    let service = Arc::new(
+        DaemonService::new(tx, shared.clone(), events.clone())
+            .with_state_dir(config.paths.state_dir.clone()),
+    );
     Parts {
         shared,
         events,
@@ -242,6 +247,15 @@ impl Daemon {
                         .with_plant_as::<PhysicsPlant, _>(|p| p.ground_truth())
                         .map(|g| [g.position_m[0], g.position_m[1], g.position_m[2]])
                 });
+                let reset_robot = r.clone();
+                let world_reset: WorldReset = Box::new(move |joints_rad| {
+                    reset_robot.with_plant_as::<PhysicsPlant, _>(|p| {
+                        p.reset_to(&StartPose {
+                            joints_rad: *joints_rad,
+                            tilt_rad: [0.0; 2],
+                        });
+                    });
+                });
                 let clock_robot = r.clone();
                 let wait_robot = r.clone();
                 start_and_run(
@@ -266,6 +280,7 @@ impl Daemon {
                     events,
                     commands,
                     Some(truth),
+                    Some(world_reset),
                     ready_tx,
                 );
             })
@@ -339,6 +354,7 @@ impl Daemon {
                     events,
                     commands,
                     None,
+                    None,
                     ready_tx,
                 );
             })
@@ -393,9 +409,12 @@ impl Daemon {
 
     /// Stops the gait, rest pose, torque off; waits for the loop to end.
     pub fn shutdown(mut self) {
+        // The experiment first: its operator answers `abort` (it stays resumable).
+        self.service.stop_experiment();
         let _ = self.service.command(Command::Shutdown);
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
+        self.service.join_experiment();
     }
 }

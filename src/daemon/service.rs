@@ -2,18 +2,90 @@
 //! loop over a bounded channel and wait (at most [`ACK_TIMEOUT`]) for its acknowledgement, which
 //! carries the tick at which the command took effect; `status` reads the loop's snapshot; the
 //! e-stop sets a flag the loop checks at the top of every tick.
+//!
+//! Experiments (`experiment_start`): the configuration is checked, the experiment opened (or
+//! resumed) in the state directory, and a supervisor thread runs it with a
+//! [`DaemonEvaluator`] (the robot, through the loop) and a [`SocketOperator`] (the person, through
+//! `operator` requests). Every journaled evaluation is published as [`Event::Evaluation`], the
+//! end as [`Event::ExperimentEnded`]; `status` carries the running experiment's progress and the
+//! pending prompt. One experiment at a time; [`DaemonService::stop_experiment`] (daemon shutdown)
+//! answers the operator's prompts with `abort`, so the experiment stays resumable by the same
+//! `experiment_start`.
 
-use std::sync::atomic::Ordering;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{sync_channel, SyncSender};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use super::api::{ApiError, ErrorKind, Event, Request, Response, Service};
+use super::api::{ApiError, ErrorKind, Event, Request, Response, RobotState, Service};
 use super::control_loop::{Command, Envelope, Shared};
+use super::evaluator::DaemonEvaluator;
+use super::operator::{action_name, SocketOperator};
 use crate::gait::{Complexity, Gait, Genotype, LegExtensions};
+use crate::supervisor::journal::Stage;
+use crate::supervisor::{
+    list_experiments, show_experiment, Entry, ExperimentConfig, ExperimentView, OperatorAction,
+    PositionSource, RunEnd, Supervisor, SupervisorError,
+};
 
 /// Longest wait for the loop's acknowledgement.
 pub const ACK_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// Sends `command` to the loop over `commands` and waits for the tick at which it took effect.
+///
+/// # Errors
+/// The loop refused it, or did not answer in time.
+pub fn send_command(commands: &SyncSender<Envelope>, command: Command) -> Result<u64, ApiError> {
+    let (ack, done) = sync_channel(1);
+    let gone = || ApiError::new(ErrorKind::Failed, "the control loop is not running");
+    commands
+        .send_timeout_compat(Envelope { command, ack })
+        .map_err(|_| gone())?;
+    match done.recv_timeout(ACK_TIMEOUT) {
+        Ok(r) => r,
+        Err(_) => Err(ApiError::new(
+            ErrorKind::Failed,
+            format!("the control loop did not answer within {ACK_TIMEOUT:?}"),
+        )),
+    }
+}
+
+/// The experiment the daemon runs (or ran last).
+struct Running {
+    config: ExperimentConfig,
+    operator: SocketOperator,
+    stopping: Arc<AtomicBool>,
+    /// Progress, kept up to date by the supervisor's observer.
+    view: Arc<Mutex<ExperimentView>>,
+    /// Set when the supervisor thread is done.
+    ended: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+/// The experiments side of the service.
+#[derive(Default)]
+struct Experiments {
+    state_dir: Option<PathBuf>,
+    running: Mutex<Option<Running>>,
+}
+
+impl std::fmt::Debug for Experiments {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Experiments")
+            .field("state_dir", &self.state_dir)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Experiments {
+    fn lock(&self) -> MutexGuard<'_, Option<Running>> {
+        self.running
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+}
 
 /// The daemon as the socket server sees it.
 #[derive(Debug, Clone)]
@@ -21,6 +93,7 @@ pub struct DaemonService {
     commands: SyncSender<Envelope>,
     shared: Arc<Shared>,
     events: tokio::sync::broadcast::Sender<Event>,
+    experiments: Arc<Experiments>,
 }
 
 impl DaemonService {
@@ -34,7 +107,18 @@ impl DaemonService {
             commands,
             shared,
             events,
+            experiments: Arc::default(),
         }
+    }
+
+    /// With experiments kept in `state_dir` (`dyret daemon --state-dir`, else
+    /// `paths.state_dir`); without one, experiment requests are refused.
+    pub fn with_state_dir(mut self, state_dir: PathBuf) -> Self {
+        self.experiments = Arc::new(Experiments {
+            state_dir: Some(state_dir),
+            running: Mutex::new(None),
+        });
+        self
     }
 
     /// Sends `command` to the loop and waits for the tick at which it took effect.
@@ -42,18 +126,174 @@ impl DaemonService {
     /// # Errors
     /// The loop refused it, or did not answer in time.
     pub fn command(&self, command: Command) -> Result<u64, ApiError> {
-        let (ack, done) = sync_channel(1);
-        let gone = || ApiError::new(ErrorKind::Failed, "the control loop is not running");
-        self.commands
-            .send_timeout_compat(Envelope { command, ack })
-            .map_err(|_| gone())?;
-        match done.recv_timeout(ACK_TIMEOUT) {
-            Ok(r) => r,
-            Err(_) => Err(ApiError::new(
-                ErrorKind::Failed,
-                format!("the control loop did not answer within {ACK_TIMEOUT:?}"),
-            )),
+        send_command(&self.commands, command)
+    }
+
+    fn state_dir(&self) -> Result<&Path, ApiError> {
+        self.experiments.state_dir.as_deref().ok_or_else(|| {
+            ApiError::new(
+                ErrorKind::NotAllowed,
+                "this daemon has no state directory for experiments",
+            )
+        })
+    }
+
+    /// Whether an experiment's supervisor thread is running.
+    pub fn experiment_running(&self) -> bool {
+        self.experiments
+            .lock()
+            .as_ref()
+            .is_some_and(|r| !r.ended.load(Ordering::SeqCst))
+    }
+
+    /// Stops the running experiment, if any, without waiting: its prompts are answered `abort`,
+    /// a running evaluation is stopped and journaled as interrupted. The experiment stays
+    /// resumable. See [`Self::join_experiment`].
+    pub fn stop_experiment(&self) {
+        let running = self.experiments.lock();
+        if let Some(r) = running.as_ref() {
+            if r.ended.load(Ordering::SeqCst) {
+                return;
+            }
+            r.stopping.store(true, Ordering::SeqCst);
+            r.operator.cancel();
+            drop(running);
+            let _ = self.command(Command::Stop);
         }
+    }
+
+    /// Waits for the experiment's supervisor thread to end (after [`Self::stop_experiment`]).
+    pub fn join_experiment(&self) {
+        let thread = self.experiments.lock().as_mut().and_then(|r| r.thread.take());
+        if let Some(t) = thread {
+            let _ = t.join();
+        }
+    }
+
+    fn start_experiment(&self, config: ExperimentConfig) -> Result<Response, ApiError> {
+        let bad = |m: String| ApiError::new(ErrorKind::InvalidArgument, m);
+        config
+            .validate()
+            .map_err(|e| bad(format!("experiment: {e}")))?;
+        let state_dir = self.state_dir()?.to_path_buf();
+        let status = self
+            .shared
+            .status
+            .lock()
+            .map_err(|_| ApiError::new(ErrorKind::Failed, "status unavailable"))?
+            .clone();
+        match config.position_source {
+            PositionSource::SimGroundTruth if status.backend != "sim" => {
+                return Err(bad(
+                    "position_source sim_ground_truth needs the simulated robot; on the robot use                      operator"
+                        .into(),
+                ))
+            }
+            PositionSource::MotionCapture => {
+                return Err(bad(
+                    "position_source motion_capture: no motion capture system is attached to                      this daemon"
+                        .into(),
+                ))
+            }
+            _ => {}
+        }
+        let mut running = self.experiments.lock();
+        if let Some(r) = running.as_ref() {
+            if !r.ended.load(Ordering::SeqCst) {
+                if r.config == config {
+                    // The same experiment: follow it (e.g. `dyret evolve --socket` again).
+                    let view = r.view.lock().map(|v| v.clone()).map_err(|_| {
+                        ApiError::new(ErrorKind::Failed, "experiment progress unavailable")
+                    })?;
+                    return Ok(Response::Experiment(Box::new(view)));
+                }
+                return Err(ApiError::new(
+                    ErrorKind::NotAllowed,
+                    format!("experiment {} is running", r.config.id),
+                ));
+            }
+        }
+        if matches!(status.state, RobotState::Estopped | RobotState::Faulted) {
+            return Err(ApiError::new(
+                ErrorKind::NotAllowed,
+                format!(
+                    "the robot is {:?}{}: rest it first",
+                    status.state,
+                    status
+                        .reason
+                        .as_deref()
+                        .map(|r| format!(" ({r})"))
+                        .unwrap_or_default()
+                ),
+            ));
+        }
+        if let Some(r) = running.as_mut() {
+            if let Some(t) = r.thread.take() {
+                let _ = t.join();
+            }
+        }
+        std::fs::create_dir_all(&state_dir).map_err(|e| {
+            ApiError::new(
+                ErrorKind::Failed,
+                format!("creating {}: {e}", state_dir.display()),
+            )
+        })?;
+        let mut supervisor =
+            Supervisor::open_or_create(&state_dir, config.clone()).map_err(|e| match e {
+                SupervisorError::ConfigMismatch(_) | SupervisorError::Config(_) => {
+                    bad(e.to_string())
+                }
+                e => ApiError::new(ErrorKind::Failed, e.to_string()),
+            })?;
+        let view = Arc::new(Mutex::new(supervisor.view()));
+        let stopping = Arc::new(AtomicBool::new(false));
+        let mut evaluator = DaemonEvaluator::new(self.commands.clone(), &config, stopping.clone())
+            .map_err(|e| bad(e.to_string()))?;
+        let operator = SocketOperator::new(self.events.clone());
+        supervisor.set_observer(observer(self.events.clone(), view.clone()));
+        let ended = Arc::new(AtomicBool::new(false));
+        let thread = {
+            let mut operator = operator.clone();
+            let events = self.events.clone();
+            let view = view.clone();
+            let ended = ended.clone();
+            std::thread::Builder::new()
+                .name("dyret-experiment".into())
+                .spawn(move || {
+                    let result = supervisor.run(&mut evaluator, &mut operator);
+                    let reason = match &result {
+                        Ok(RunEnd::Finished(_)) => "finished".to_owned(),
+                        Ok(RunEnd::Aborted) => "aborted".to_owned(),
+                        Err(e) => format!("error: {e}"),
+                    };
+                    tracing::info!(experiment = %supervisor.config().id, reason, "experiment ended");
+                    let v = supervisor.view();
+                    if let Ok(mut shared) = view.lock() {
+                        *shared = v.clone();
+                    }
+                    ended.store(true, Ordering::SeqCst);
+                    let _ = events.send(Event::ExperimentEnded {
+                        view: Box::new(v),
+                        reason,
+                    });
+                })
+                .map_err(|e| {
+                    ApiError::new(ErrorKind::Failed, format!("starting the experiment: {e}"))
+                })?
+        };
+        let first = view
+            .lock()
+            .map(|v| v.clone())
+            .map_err(|_| ApiError::new(ErrorKind::Failed, "experiment progress unavailable"))?;
+        *running = Some(Running {
+            config,
+            operator,
+            stopping,
+            view,
+            ended,
+            thread: Some(thread),
+        });
+        Ok(Response::Experiment(Box::new(first)))
     }
 
     /// Requests the e-stop and waits for the tick that carried it (requested, effective).
@@ -120,6 +360,13 @@ impl Service for DaemonService {
                     .lock()
                     .map_err(|_| ApiError::new(ErrorKind::Failed, "status unavailable"))?
                     .clone();
+                let mut s = s;
+                if let Some(r) = self.experiments.lock().as_ref() {
+                    if !r.ended.load(Ordering::SeqCst) {
+                        s.experiment = r.view.lock().ok().map(|v| v.clone());
+                        s.prompt = r.operator.pending();
+                    }
+                }
                 Ok(Response::Status(Box::new(s)))
             }
             Request::Torque { on } => {
@@ -137,6 +384,12 @@ impl Service for DaemonService {
                 duration_s,
             } => {
                 let bad = |m: String| ApiError::new(ErrorKind::InvalidArgument, m);
+                if self.experiment_running() {
+                    return Err(ApiError::new(
+                        ErrorKind::NotAllowed,
+                        "an experiment is running: its evaluations use the robot",
+                    ));
+                }
                 if !(duration_s > 0.0 && duration_s <= 600.0) {
                     return Err(bad(format!(
                         "duration_s {duration_s}: expected more than 0, at most 600"
@@ -155,17 +408,123 @@ impl Service for DaemonService {
             }
             Request::Stop => Ok(Self::ok("holding", self.command(Command::Stop)?)),
             Request::Subscribe => Ok(Response::Subscribed),
-            Request::ExperimentStart { .. }
-            | Request::Experiments
-            | Request::Experiment { .. }
-            | Request::Operator { .. } => Err(ApiError::new(
-                ErrorKind::NotAllowed,
-                "experiments in the daemon are not available yet (issue #8)",
-            )),
+            Request::ExperimentStart { config } => self.start_experiment(*config),
+            Request::Experiments => {
+                let dir = self.state_dir()?;
+                if !dir.exists() {
+                    return Ok(Response::Experiments {
+                        experiments: Vec::new(),
+                    });
+                }
+                let listed = list_experiments(dir)
+                    .map_err(|e| ApiError::new(ErrorKind::Failed, e.to_string()))?;
+                Ok(Response::Experiments {
+                    experiments: listed.into_iter().filter_map(|l| l.view.ok()).collect(),
+                })
+            }
+            Request::Experiment { id } => {
+                let dir = self.state_dir()?;
+                let valid = !id.is_empty()
+                    && !id.starts_with('.')
+                    && id
+                        .bytes()
+                        .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'.' | b'_' | b'-'));
+                let path = dir.join(&id);
+                if !valid || !path.join("config.json").exists() {
+                    return Err(ApiError::new(
+                        ErrorKind::NotFound,
+                        format!("no experiment {id:?} in {}", dir.display()),
+                    ));
+                }
+                let view = show_experiment(&path)
+                    .map_err(|e| ApiError::new(ErrorKind::Failed, e.to_string()))?;
+                Ok(Response::Experiment(Box::new(view)))
+            }
+            Request::Operator { action, distance_m } => {
+                let operator = self
+                    .experiments
+                    .lock()
+                    .as_ref()
+                    .filter(|r| !r.ended.load(Ordering::SeqCst))
+                    .map(|r| r.operator.clone());
+                let Some(operator) = operator else {
+                    return Err(ApiError::new(
+                        ErrorKind::NotFound,
+                        "no experiment is running",
+                    ));
+                };
+                operator.answer(action, distance_m)?;
+                Ok(Response::Ok {
+                    message: format!("answered {}", action_name(action)),
+                    tick: None,
+                })
+            }
         }
     }
 
     fn subscribe(&self) -> tokio::sync::broadcast::Receiver<Event> {
         self.events.subscribe()
     }
+}
+
+/// The supervisor's observer in the daemon: keeps `view` up to date and publishes an
+/// [`Event::Evaluation`] for every journaled evaluation (kept, dropped or faulted).
+fn observer(
+    events: tokio::sync::broadcast::Sender<Event>,
+    view: Arc<Mutex<ExperimentView>>,
+) -> crate::supervisor::Observer {
+    let mut last: Option<(u64, f64, f64, bool)> = None;
+    Box::new(move |entry: &Entry, v: &ExperimentView| {
+        if let Ok(mut shared) = view.lock() {
+            *shared = v.clone();
+        }
+        let detail = match entry {
+            Entry::EvaluationResult(rec) => {
+                last = Some((
+                    rec.id,
+                    rec.fitness.speed_m_per_min,
+                    rec.fitness.stability,
+                    rec.raw.fell,
+                ));
+                None
+            }
+            Entry::Action {
+                id,
+                stage: Stage::Result,
+                action,
+                ..
+            } => {
+                let fitness = last
+                    .filter(|l| l.0 == *id)
+                    .map(|(_, speed, stability, fell)| {
+                        format!(
+                            "{speed:.2} m/min, stability {stability:.4}{}",
+                            if fell { ", fell" } else { "" }
+                        )
+                    })
+                    .unwrap_or_default();
+                Some(match action {
+                    OperatorAction::Continue => format!("candidate {id} kept: {fitness}"),
+                    a => format!("candidate {id} ({fitness}) not kept: {}", action_name(*a)),
+                })
+            }
+            Entry::Fault {
+                id,
+                attempt: Some(_),
+                stage: Stage::Evaluate,
+                fault,
+                ..
+            } => Some(format!("candidate {id} faulted: {fault}")),
+            _ => None,
+        };
+        if let Some(detail) = detail {
+            let _ = events.send(Event::Evaluation {
+                experiment: v.id.clone(),
+                evaluations: v.evaluations,
+                budget: v.budget,
+                hypervolume: v.hypervolume,
+                detail,
+            });
+        }
+    })
 }

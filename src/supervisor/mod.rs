@@ -25,7 +25,7 @@ pub use journal::{Durability, Entry, EvaluationRecord, SampleRecord, Summary, Su
 pub use run::{
     evaluation_order, list_experiments, show_experiment, AutomaticOperator, Context,
     EvaluationOutcome, Evaluator, ExperimentListing, ExperimentView, MotionCapture, Operator,
-    OperatorAction, RunEnd, Status, Supervisor, SupervisorError, Verdict,
+    Observer, OperatorAction, RunEnd, Status, Supervisor, SupervisorError, Verdict,
 };
 
 #[cfg(test)]

@@ -610,14 +610,30 @@ pub struct ExperimentView {
 }
 
 /// Runs one experiment. See the module documentation and `docs/journal.md`.
-#[derive(Debug)]
 pub struct Supervisor {
     dir: ExperimentDir,
     journal: JournalWriter,
     state: RunState,
     /// Set when a run must first journal that it resumes (after `resume` or an abort).
     resumed: Option<u64>,
+    /// Told about every journaled line (see [`Supervisor::set_observer`]).
+    observer: Option<Observer>,
 }
+
+impl std::fmt::Debug for Supervisor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Supervisor")
+            .field("dir", &self.dir)
+            .field("journal", &self.journal)
+            .field("state", &self.state)
+            .field("resumed", &self.resumed)
+            .field("observer", &self.observer.is_some())
+            .finish()
+    }
+}
+
+/// Called after every journaled line with the line and the progress it leads to.
+pub type Observer = Box<dyn FnMut(&Entry, &ExperimentView) + Send>;
 
 /// Reads and replays an experiment directory without writing anything.
 fn replay(dir: &ExperimentDir) -> Result<(RunState, u64, u64, u64), SupervisorError> {
@@ -677,6 +693,7 @@ impl Supervisor {
             journal,
             state,
             resumed: None,
+            observer: None,
         })
     }
 
@@ -700,6 +717,7 @@ impl Supervisor {
             journal,
             state,
             resumed: Some(torn),
+            observer: None,
         })
     }
 
@@ -762,9 +780,20 @@ impl Supervisor {
         self.state.summary()
     }
 
+    /// Calls `observer` after every line journaled from now on (with the line and the progress
+    /// after it): how the daemon publishes its progress events. It never changes the run.
+    pub fn set_observer(&mut self, observer: Observer) {
+        self.observer = Some(observer);
+    }
+
     fn log(&mut self, entry: Entry) -> Result<(), SupervisorError> {
         let seq = self.journal.append(&entry)?;
-        apply_or_bug(&mut self.state, &entry, &self.dir, seq)
+        apply_or_bug(&mut self.state, &entry, &self.dir, seq)?;
+        if let Some(observer) = self.observer.as_mut() {
+            let view = view_of(&self.state, self.dir.path(), 0);
+            observer(&entry, &view);
+        }
+        Ok(())
     }
 
     fn context(&self) -> Context {
