@@ -59,6 +59,10 @@ const BROADCAST_ID: u8 = 0xFE;
 /// Holding the start pose before an evaluation's walk (after the reset), s.
 pub const SETTLE_S: f64 = 0.5;
 
+/// After the simulated world is reset: how long a tilt is not a fall, s (the IMU's latest
+/// sample may be from before the reset).
+pub const FALL_GRACE_S: f64 = 0.2;
+
 /// Longest wait in [`Command::PrepareEvaluation`] for an active fault to clear, s (loop time).
 pub const PREPARE_FAULT_WAIT_S: f64 = 3.0;
 
@@ -412,6 +416,9 @@ pub struct ControlLoop<S: Transport, I: Transport> {
     now_s: f64,
     job: Option<Job>,
     world_reset: Option<WorldReset>,
+    /// Until this loop time a fall is not a fault: the world was just reset and the latest
+    /// IMU sample may still be from before.
+    fall_grace_until_s: f64,
 }
 
 impl<S: Transport, I: Transport> ControlLoop<S, I> {
@@ -458,6 +465,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             now_s: 0.0,
             job: None,
             world_reset: None,
+            fall_grace_until_s: 0.0,
         }
     }
 
@@ -873,6 +881,18 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     return Ok(now);
                 }
                 let start_rad = self.start_pose(&gait);
+                let fallen =
+                    matches!(self.mode, Mode::Faulted) || self.safety.is_active(FaultKind::Fall);
+                if fallen {
+                    if let Some(reset) = &self.world_reset {
+                        // On the sim, a fallen robot is stood up (on the robot the operator does
+                        // it; a robot still lying down faults the preparation as a fall).
+                        reset(&self.rest_rad);
+                        self.hold_rad = self.rest_rad;
+                        let _ = self.tick.drain_imu();
+                        self.fall_grace_until_s = self.now_s + FALL_GRACE_S;
+                    }
+                }
                 // A fall is over once the robot is prepared again (the operator resets it).
                 self.safety.clear(FaultKind::Fall);
                 if let Some(mm) = lengths_mm {
@@ -884,7 +904,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     }
                     self.lengths_moving = true;
                 }
-                if !self.mode.torque_on() {
+                if !self.mode.torque_on() && !(fallen && self.world_reset.is_some()) {
                     self.hold_rad = self.sensed.record.joint_position_rad;
                 }
                 self.profile(true);
@@ -928,6 +948,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     reset(&start);
                     let _ = self.tick.drain_imu();
                     self.safety.clear(FaultKind::Fall);
+                    self.fall_grace_until_s = self.now_s + FALL_GRACE_S;
                 }
                 self.hold_rad = start;
                 self.profile(true);
@@ -1153,6 +1174,10 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                         self.warnings.push(w);
                     }
                 }
+                Finding::Fault {
+                    kind: FaultKind::Fall,
+                    ..
+                } if t_s < self.fall_grace_until_s => self.safety.clear(FaultKind::Fall),
                 Finding::Fault { kind, detail } => self.fault(kind, detail),
             }
         }
