@@ -596,9 +596,56 @@ fn daemon_shutdown_aborts_the_experiment_and_a_restarted_daemon_resumes_it() {
     let shown = dyret::supervisor::show_experiment(&state_dir.join("restart")).unwrap();
     assert_eq!(shown.status, Status::Aborted);
     assert_eq!(shown.evaluations, 2);
+    // Restarted: resumed where it stopped; stopped again, this time in the middle of a walk.
     let d = start(&state_dir);
     let mut events = d.service().subscribe();
     assert_eq!(start_experiment(&d, &config).evaluations, 2);
+    let end = Instant::now() + Duration::from_secs(300);
+    loop {
+        assert!(Instant::now() < end);
+        match events.try_recv() {
+            Ok(Event::Prompt(p)) => {
+                let action = OperatorAction::Continue;
+                if p.kind == PromptKind::Reset {
+                    d.service()
+                        .handle(Request::Operator {
+                            action,
+                            distance_m: None,
+                        })
+                        .unwrap();
+                    // Into the walk.
+                    while status(&d).walk.as_ref().is_none_or(|w| w.elapsed_s < 0.2) {
+                        assert!(Instant::now() < end);
+                        std::thread::sleep(Duration::from_millis(1));
+                    }
+                    break;
+                }
+                d.service()
+                    .handle(Request::Operator {
+                        action,
+                        distance_m: None,
+                    })
+                    .unwrap();
+            }
+            Ok(_) => {}
+            Err(TryRecvError::Empty) => std::thread::sleep(Duration::from_millis(2)),
+            Err(e) => panic!("{e}"),
+        }
+    }
+    let t = Instant::now();
+    d.shutdown();
+    eprintln!("shutdown during a walk took {:.2} s", t.elapsed().as_secs_f64());
+    let lines = journal(&state_dir.join("restart"));
+    assert!(
+        lines
+            .iter()
+            .any(|l| l["event"] == "fault" && l["fault"]["fault"] == "interrupted"),
+        "the walk is journaled as interrupted"
+    );
+    assert_eq!(lines.last().unwrap()["action"], "abort");
+    let d = start(&state_dir);
+    let mut events = d.service().subscribe();
+    start_experiment(&d, &config);
     let (view, reason) = drive(
         &d,
         &mut events,
