@@ -103,7 +103,8 @@ fn nothing_lost(lines: &[serde_json::Value]) {
     }
     for (i, l) in lines.iter().enumerate() {
         let touched = l["event"] == "fault"
-            || (l["event"] == "action" && matches!(l["action"].as_str(), Some("retry" | "discard")));
+            || (l["event"] == "action"
+                && matches!(l["action"].as_str(), Some("retry" | "discard")));
         if let (true, Some(id)) = (touched, l["id"].as_u64()) {
             assert!(resolved(lines, id, i), "line {i} lost its candidate: {l}");
         }
@@ -121,7 +122,10 @@ fn drive(
 ) -> (ExperimentView, String) {
     let end = Instant::now() + wall;
     loop {
-        assert!(Instant::now() < end, "the experiment did not end in {wall:?}");
+        assert!(
+            Instant::now() < end,
+            "the experiment did not end in {wall:?}"
+        );
         let event = match events.try_recv() {
             Ok(e) => e,
             Err(TryRecvError::Empty) => {
@@ -248,7 +252,11 @@ fn a_whole_experiment_of_64_evaluations_runs_through_the_daemon_and_the_socket()
     assert_eq!(kept_events.len(), 64, "{progress:?}");
     let last = kept_events.last().unwrap();
     assert_eq!((last.0, last.1), (64, 64));
-    assert!((last.2 - s.hypervolume).abs() < 1e-9, "{last:?} vs {}", s.hypervolume);
+    assert!(
+        (last.2 - s.hypervolume).abs() < 1e-9,
+        "{last:?} vs {}",
+        s.hypervolume
+    );
     assert!(kept_events.windows(2).all(|w| w[1].2 >= w[0].2));
     // `experiments` and `experiment` read the state directory.
     let mut c = Client::connect(&socket).unwrap();
@@ -274,7 +282,10 @@ fn a_whole_experiment_of_64_evaluations_runs_through_the_daemon_and_the_socket()
     assert!(status(&d).experiment.is_none());
     server.shutdown();
     d.shutdown();
-    eprintln!("64 evaluations through the socket in {:.1} s", t0.elapsed().as_secs_f64());
+    eprintln!(
+        "64 evaluations through the socket in {:.1} s",
+        t0.elapsed().as_secs_f64()
+    );
 }
 
 /// Injects one fault per evaluation at the start of the first walks: a silent servo,
@@ -327,7 +338,12 @@ fn each_injected_fault_is_retried_or_scored_per_the_policy_and_nothing_is_lost()
                         std::thread::sleep(Duration::from_millis(1));
                     }
                     match walks {
-                        1 => robot.inject(Fault::Silence { id: 7, silent: true }).unwrap(),
+                        1 => robot
+                            .inject(Fault::Silence {
+                                id: 7,
+                                silent: true,
+                            })
+                            .unwrap(),
                         2 => robot
                             .with_plant_as::<PhysicsPlant, _>(|p| p.set_temperature(4, 72.0))
                             .unwrap(),
@@ -363,7 +379,12 @@ fn each_injected_fault_is_retried_or_scored_per_the_policy_and_nothing_is_lost()
                     }
                     match fault {
                         FaultKind::Communication => {
-                            robot.inject(Fault::Silence { id: 7, silent: false }).unwrap();
+                            robot
+                                .inject(Fault::Silence {
+                                    id: 7,
+                                    silent: false,
+                                })
+                                .unwrap();
                             robot.clear_faults();
                         }
                         // Time passes while it cools (the daemon waits for ≤ the resume
@@ -428,11 +449,11 @@ fn each_injected_fault_is_retried_or_scored_per_the_policy_and_nothing_is_lost()
     eprintln!("fault test in {:.1} s", t0.elapsed().as_secs_f64());
 }
 
-fn next_prompt_or_end(c: &mut Client) -> Result<Prompt, (ExperimentView, String)> {
+fn next_prompt_or_end(c: &mut Client) -> Result<Prompt, Box<(ExperimentView, String)>> {
     loop {
         match c.next_event(Duration::from_secs(120)).unwrap() {
             Some(Event::Prompt(p)) => return Ok(p),
-            Some(Event::ExperimentEnded { view, reason }) => return Err((*view, reason)),
+            Some(Event::ExperimentEnded { view, reason }) => return Err(Box::new((*view, reason))),
             Some(_) => {}
             None => panic!("no event for 120 s"),
         }
@@ -484,7 +505,7 @@ fn a_scripted_operator_continues_retries_discards_and_aborts_then_the_experiment
     let aborted = loop {
         let p = match next_prompt_or_end(&mut c) {
             Ok(p) => p,
-            Err(end) => break end,
+            Err(end) => break *end,
         };
         // The status shows the running experiment and the prompt.
         let Response::Status(s) = c.request(Request::Status).unwrap() else {
@@ -539,10 +560,13 @@ fn a_scripted_operator_continues_retries_discards_and_aborts_then_the_experiment
     let (view, reason) = loop {
         match next_prompt_or_end(&mut c) {
             Ok(p) => {
-                assert!(matches!(p.kind, PromptKind::Reset | PromptKind::AfterEvaluation));
+                assert!(matches!(
+                    p.kind,
+                    PromptKind::Reset | PromptKind::AfterEvaluation
+                ));
                 answer(&mut c, OperatorAction::Continue);
             }
-            Err(end) => break end,
+            Err(end) => break *end,
         }
     };
     assert_eq!(reason, "finished");
@@ -634,7 +658,10 @@ fn daemon_shutdown_aborts_the_experiment_and_a_restarted_daemon_resumes_it() {
     }
     let t = Instant::now();
     d.shutdown();
-    eprintln!("shutdown during a walk took {:.2} s", t.elapsed().as_secs_f64());
+    eprintln!(
+        "shutdown during a walk took {:.2} s",
+        t.elapsed().as_secs_f64()
+    );
     let lines = journal(&state_dir.join("restart"));
     assert!(
         lines

@@ -45,10 +45,10 @@ use super::safety::{Finding, Safety};
 use super::startup;
 use super::timing::TimingStats;
 use crate::actuators::ActuatorBoard;
+use crate::actuators::ChannelSet;
 use crate::config::DaemonConfig;
 use crate::control::{Clock, ControlTick, Sensed, SimClock, WallClock};
 use crate::gait::{Complexity, Gait, Genotype, JointTargets, LegExtensions};
-use crate::actuators::ChannelSet;
 use crate::robot::{Joint, JOINT_COUNT};
 use crate::supervisor::{EvalFault, EvalSpec, SampleRecord};
 use crate::transport::Transport;
@@ -904,7 +904,8 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     }
                     self.lengths_moving = true;
                 }
-                if !self.mode.torque_on() && !(fallen && self.world_reset.is_some()) {
+                let stood_up = fallen && self.world_reset.is_some();
+                if !self.mode.torque_on() && !stood_up {
                     self.hold_rad = self.sensed.record.joint_position_rad;
                 }
                 self.profile(true);
@@ -1077,7 +1078,9 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             tracing::error!(error = %e, "e-stop broadcast failed");
         }
         self.end_job(Err(EvalFault::EStop));
-        let invalidated = self.end_walk_with("e-stop", Some(EvalFault::EStop)).is_some();
+        let invalidated = self
+            .end_walk_with("e-stop", Some(EvalFault::EStop))
+            .is_some();
         if invalidated {
             self.emit(Event::Fault {
                 fault: FaultKind::Other,

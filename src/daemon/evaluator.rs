@@ -86,14 +86,14 @@ impl DaemonEvaluator {
     fn gait_of(&mut self, genotype: &[f64]) -> Result<Gait, EvalFault> {
         if let Some((g, gait)) = &self.gait {
             if g == genotype {
-                return Ok(gait.clone());
+                return Ok(*gait);
             }
         }
         let g = Genotype::from_slice(genotype).map_err(|e| EvalFault::Other {
             detail: format!("genotype: {e}"),
         })?;
         let gait = Gait::new(&g, self.complexity, LegExtensions::default());
-        self.gait = Some((genotype.to_vec(), gait.clone()));
+        self.gait = Some((genotype.to_vec(), gait));
         Ok(gait)
     }
 
@@ -105,7 +105,11 @@ impl DaemonEvaluator {
             })
     }
 
-    fn wait<T>(&self, rx: &Receiver<Result<T, EvalFault>>, timeout: Duration) -> Result<T, EvalFault> {
+    fn wait<T>(
+        &self,
+        rx: &Receiver<Result<T, EvalFault>>,
+        timeout: Duration,
+    ) -> Result<T, EvalFault> {
         match rx.recv_timeout(timeout) {
             Ok(r) => r,
             Err(RecvTimeoutError::Timeout) => Err(EvalFault::Other {
@@ -115,7 +119,10 @@ impl DaemonEvaluator {
         }
     }
 
-    fn job(&self, make: impl FnOnce(super::control_loop::JobDone) -> Command) -> Result<(), EvalFault> {
+    fn job(
+        &self,
+        make: impl FnOnce(super::control_loop::JobDone) -> Command,
+    ) -> Result<(), EvalFault> {
         self.check_stopping()?;
         let (done, rx) = sync_channel(1);
         self.send(make(done))?;
@@ -137,7 +144,13 @@ impl Evaluator for DaemonEvaluator {
         let gait = self.gait_of(genotype)?;
         let lengths_mm = self.morphology.then(|| {
             let ext = gait.extensions();
-            std::array::from_fn(|c| if c % 2 == 0 { ext.femur_mm } else { ext.tibia_mm })
+            std::array::from_fn(|c| {
+                if c % 2 == 0 {
+                    ext.femur_mm
+                } else {
+                    ext.tibia_mm
+                }
+            })
         });
         self.job(|done| Command::PrepareEvaluation {
             gait: Box::new(gait),

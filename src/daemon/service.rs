@@ -164,7 +164,11 @@ impl DaemonService {
 
     /// Waits for the experiment's supervisor thread to end (after [`Self::stop_experiment`]).
     pub fn join_experiment(&self) {
-        let thread = self.experiments.lock().as_mut().and_then(|r| r.thread.take());
+        let thread = self
+            .experiments
+            .lock()
+            .as_mut()
+            .and_then(|r| r.thread.take());
         if let Some(t) = thread {
             let _ = t.join();
         }

@@ -24,8 +24,8 @@ pub use fault::EvalFault;
 pub use journal::{Durability, Entry, EvaluationRecord, SampleRecord, Summary, SummaryMember};
 pub use run::{
     evaluation_order, list_experiments, show_experiment, AutomaticOperator, Context,
-    EvaluationOutcome, Evaluator, ExperimentListing, ExperimentView, MotionCapture, Operator,
-    Observer, OperatorAction, RunEnd, Status, Supervisor, SupervisorError, Verdict,
+    EvaluationOutcome, Evaluator, ExperimentListing, ExperimentView, MotionCapture, Observer,
+    Operator, OperatorAction, RunEnd, Status, Supervisor, SupervisorError, Verdict,
 };
 
 #[cfg(test)]
