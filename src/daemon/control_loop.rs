@@ -974,6 +974,11 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 Ok(now)
             }
             Command::CoolDown { done } => {
+                if matches!(self.mode, Mode::Estopped) {
+                    // The latch stays until `rest` or `torque on`.
+                    let _ = done.try_send(Err(EvalFault::EStop));
+                    return Ok(now);
+                }
                 self.end_walk("cool-down");
                 if !matches!(self.mode, Mode::CoolingDown) {
                     self.torque(false);
