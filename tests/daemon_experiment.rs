@@ -685,3 +685,77 @@ fn daemon_shutdown_aborts_the_experiment_and_a_restarted_daemon_resumes_it() {
     nothing_lost(&journal(&state_dir.join("restart")));
     d.shutdown();
 }
+
+#[test]
+fn maintenance_actions_restart_servos_rehome_actuators_and_cool_down() {
+    let _one = one_at_a_time();
+    let t0 = Instant::now();
+    let dir = tempfile::tempdir().unwrap();
+    let state_dir = dir.path().join("state");
+    let d = start(&state_dir);
+    let mut events = d.service().subscribe();
+    let config = experiment("maintenance", 4, 4, 2.0);
+    start_experiment(&d, &config);
+    let mut resets = 0;
+    let mut fault_prompts = 0;
+    let mut walks = 0;
+    let (view, reason) = drive(
+        &d,
+        &mut events,
+        Duration::from_secs(300),
+        |p| match p.kind {
+            PromptKind::Reset => {
+                resets += 1;
+                match resets {
+                    1 => OperatorAction::RestartServos,
+                    2 => OperatorAction::RehomeActuators,
+                    3 => OperatorAction::CoolDown,
+                    _ => OperatorAction::Continue,
+                }
+            }
+            // A latched hardware alert survives the policy's retries; a reboot clears it.
+            PromptKind::Fault => {
+                fault_prompts += 1;
+                if fault_prompts == 1 {
+                    OperatorAction::RestartServos
+                } else {
+                    OperatorAction::Continue
+                }
+            }
+            _ => OperatorAction::Continue,
+        },
+        |d, e| {
+            if let Event::State {
+                to: RobotState::Walking,
+                reason,
+                ..
+            } = e
+            {
+                if reason == "evaluation" {
+                    walks += 1;
+                    if walks == 1 {
+                        d.sim_robot()
+                            .unwrap()
+                            .inject(Fault::HardwareAlert { id: 5, bits: 0x20 })
+                            .unwrap();
+                    }
+                }
+            }
+        },
+    );
+    assert_eq!(reason, "finished", "{view:?}");
+    assert_eq!(view.evaluations, 4);
+    assert!(fault_prompts >= 1, "the alert went to the operator");
+    let lines = journal(&state_dir.join("maintenance"));
+    for action in ["restart_servos", "rehome_actuators", "cool_down"] {
+        assert!(
+            lines.iter().any(|l| l["event"] == "maintenance"
+                && l["action"] == action
+                && l["error"].is_null()),
+            "no successful {action}"
+        );
+    }
+    nothing_lost(&lines);
+    d.shutdown();
+    eprintln!("maintenance in {:.1} s", t0.elapsed().as_secs_f64());
+}

@@ -1054,6 +1054,11 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             tick: self.tick_no,
         });
         match kind {
+            // Torque is off while cooling down, and the cool-down must end first (a robot
+            // sinking with torque off may tilt past the limit).
+            FaultKind::Fall if matches!(self.mode, Mode::CoolingDown) => {
+                self.reason = Some(detail);
+            }
             FaultKind::Fall => {
                 self.torque(false);
                 self.set_mode(Mode::Faulted, &detail);
