@@ -881,12 +881,12 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     return Ok(now);
                 }
                 let start_rad = self.start_pose(&gait);
-                let fallen =
-                    matches!(self.mode, Mode::Faulted) || self.safety.is_active(FaultKind::Fall);
+                // Fallen, or sunk to the ground with torque off (after a cool-down).
+                let fallen = !self.mode.torque_on() || self.safety.is_active(FaultKind::Fall);
                 if fallen {
                     if let Some(reset) = &self.world_reset {
-                        // On the sim, a fallen robot is stood up (on the robot the operator does
-                        // it; a robot still lying down faults the preparation as a fall).
+                        // On the sim, the robot is stood up (on the robot the operator does it;
+                        // a robot still lying down faults the preparation as a fall).
                         reset(&self.rest_rad);
                         self.hold_rad = self.rest_rad;
                         let _ = self.tick.drain_imu();
