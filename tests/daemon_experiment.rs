@@ -111,6 +111,9 @@ fn nothing_lost(lines: &[serde_json::Value]) {
     }
 }
 
+/// What the scripted operator measured, m.
+const OPERATOR_DISTANCE_M: f64 = 0.4;
+
 /// Answers the running experiment's prompts through the service with `script` until it ends;
 /// calls `watch` with every event. Returns the end.
 fn drive(
@@ -138,11 +141,10 @@ fn drive(
         match event {
             Event::Prompt(p) => {
                 let action = script(&p);
+                // The distance walked, when asked (the operator as position source).
+                let distance_m = p.wants_distance.then_some(OPERATOR_DISTANCE_M);
                 d.service()
-                    .handle(Request::Operator {
-                        action,
-                        distance_m: None,
-                    })
+                    .handle(Request::Operator { action, distance_m })
                     .unwrap_or_else(|e| panic!("answering {p:?} with {action:?}: {e}"));
             }
             Event::ExperimentEnded { view, reason } => return (*view, reason),
@@ -758,4 +760,47 @@ fn maintenance_actions_restart_servos_rehome_actuators_and_cool_down() {
     nothing_lost(&lines);
     d.shutdown();
     eprintln!("maintenance in {:.1} s", t0.elapsed().as_secs_f64());
+}
+
+#[test]
+fn with_the_operator_as_position_source_the_walk_runs_to_the_timeout_and_the_distance_is_asked() {
+    let _one = one_at_a_time();
+    let dir = tempfile::tempdir().unwrap();
+    let state_dir = dir.path().join("state");
+    let d = start(&state_dir);
+    let mut events = d.service().subscribe();
+    let mut config = experiment("by-hand", 4, 4, 1.0);
+    config.position_source = dyret::supervisor::PositionSource::Operator;
+    // A short distance the ground truth would reach: with the operator measuring, only the
+    // timeout ends the walk.
+    config.evaluation.distance_m = 0.01;
+    start_experiment(&d, &config);
+    let mut distance_prompts = 0;
+    let (view, reason) = drive(
+        &d,
+        &mut events,
+        Duration::from_secs(300),
+        |p| {
+            distance_prompts += usize::from(p.wants_distance);
+            OperatorAction::Continue
+        },
+        |_, _| {},
+    );
+    assert_eq!(reason, "finished", "{view:?}");
+    assert_eq!(view.evaluations, 4);
+    let lines = journal(&state_dir.join("by-hand"));
+    let results: Vec<_> = lines
+        .iter()
+        .filter(|l| l["event"] == "evaluation_result")
+        .collect();
+    assert_eq!(results.len(), 4);
+    // A fall is scored without a distance (speed 0); every other walk asked for one.
+    let falls = results.iter().filter(|r| r["raw"]["fell"] == true).count();
+    assert_eq!(distance_prompts + falls, 4);
+    for r in results.iter().filter(|r| r["raw"]["fell"] == false) {
+        assert_eq!(r["raw"]["distance_m"], OPERATOR_DISTANCE_M, "{r}");
+        let duration = r["raw"]["duration_s"].as_f64().unwrap();
+        assert!(duration > 0.9, "the walk stopped at {duration} s: {r}");
+    }
+    d.shutdown();
 }
