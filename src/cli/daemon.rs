@@ -2,6 +2,8 @@
 //! notifications, and signals (SIGTERM/SIGINT: stop, rest, torque off, exit 0; SIGUSR1: e-stop).
 
 use std::path::PathBuf;
+
+use anyhow::Context as _;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -32,12 +34,17 @@ pub struct DaemonArgs {
     /// Simulated time per wall time: 1 (real time), a larger number, or `max`.
     #[arg(long, default_value = "1")]
     pub sim_speed: SimSpeed,
+    /// Tests only: servo IDs that are silent on the simulated bus from the start.
+    #[arg(long, value_name = "ID", hide = true, requires = "sim")]
+    pub sim_silent_servo: Vec<u8>,
 }
 
 /// Runs the daemon until SIGTERM/SIGINT.
 pub fn run(args: &DaemonArgs) -> anyhow::Result<()> {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        // Colour only on a terminal: under systemd (journald) or redirected, plain text.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
@@ -70,11 +77,23 @@ pub fn run(args: &DaemonArgs) -> anyhow::Result<()> {
     signal_hook::flag::register(signal_hook::consts::SIGINT, terminate.clone())?;
     signal_hook::flag::register(signal_hook::consts::SIGUSR1, estop.clone())?;
     let socket_path = config.paths.socket.clone();
+    // Before start-up: a second daemon must not touch the devices the first one drives.
+    socket::check_free(&socket_path).context("refusing to start")?;
+    tracing::info!(backend = if args.sim { "sim" } else { "hardware" }, "start-up");
     let daemon = if args.sim {
-        Daemon::start_sim(config, calibration, args.sim_speed, estop)?
+        let silent = args.sim_silent_servo.clone();
+        Daemon::start_sim_with(config, calibration, args.sim_speed, estop, move |robot| {
+            for id in silent {
+                robot
+                    .inject(dyret_sim::Fault::Silence { id, silent: true })
+                    .map_err(|e| format!("--sim-silent-servo {id}: {e}"))?;
+            }
+            Ok(())
+        })
     } else {
-        Daemon::start_hardware(config, calibration, estop)?
-    };
+        Daemon::start_hardware(config, calibration, estop)
+    }
+    .context("refusing to start")?;
     let service: Arc<dyn Service> = daemon.service();
     let server = socket::spawn_server(&socket_path, service)?;
     tracing::info!(socket = %socket_path.display(), "ready");
@@ -99,11 +118,21 @@ pub fn run(args: &DaemonArgs) -> anyhow::Result<()> {
             last_ping = Instant::now();
         }
     }
-    tracing::info!("stopping: rest pose, torque off");
+    if daemon.is_running() {
+        tracing::info!("stopping (SIGTERM/SIGINT): stop the gait, rest pose, torque off");
+    } else {
+        tracing::error!("the control loop ended by itself; stopping");
+    }
     if let Some(n) = &notifier {
         let _ = n.stopping();
     }
     server.shutdown();
+    tracing::info!(socket = %socket_path.display(), "control socket closed and removed");
+    let healthy = daemon.is_running();
     daemon.shutdown();
+    tracing::info!("stopped");
+    if !healthy {
+        anyhow::bail!("the control loop ended unexpectedly");
+    }
     Ok(())
 }

@@ -405,6 +405,20 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         Some(samples)
     }
 
+    /// Why torque cannot go on while a servo reports a hardware alert: the servo turned its
+    /// torque off itself and only a Reboot clears the alert.
+    fn hardware_alert(&self) -> Option<String> {
+        let i = self.sensed.servos.iter().position(|s| s.alert)?;
+        Some(format!(
+            "servo {} ({}) has a hardware alert (Hardware Error Status 0x{:02X}): it keeps its \
+             torque off until it is rebooted; check it, then reboot it (power-cycle the servos) \
+             before torque on or rest",
+            self.ids[i],
+            Joint::ALL[i],
+            self.sensed.servos[i].hardware_error
+        ))
+    }
+
     fn refuse(kind: ErrorKind, msg: impl Into<String>) -> Result<u64, ApiError> {
         Err(ApiError::new(kind, msg))
     }
@@ -418,6 +432,9 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                         ErrorKind::NotAllowed,
                         "cooling down: torque stays off until every servo is at or below the resume temperature",
                     );
+                }
+                if let Some(r) = self.hardware_alert() {
+                    return Self::refuse(ErrorKind::NotAllowed, r);
                 }
                 self.end_walk("stop");
                 let rest = matches!(command, Command::Rest);
@@ -770,7 +787,9 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
     pub fn run(mut self) {
         self.publish();
         while self.step() {}
-        self.end_walk("shutdown");
+        if self.end_walk("shutdown").is_some() {
+            tracing::info!("shutdown: gait stopped");
+        }
         let was_on = self.mode.torque_on();
         self.set_mode(Mode::Resting, "shutdown");
         if was_on {
@@ -792,8 +811,10 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     break;
                 }
             }
+            tracing::info!("shutdown: at the rest pose");
         }
         self.torque(false);
+        tracing::info!("shutdown: torque off");
         let _ = startup::arm_bus_watchdog(&mut self.tick.bus, &self.ids, 0);
         self.shared.running.store(false, Ordering::SeqCst);
         tracing::info!("control loop stopped");

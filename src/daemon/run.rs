@@ -92,6 +92,29 @@ fn options_of(config: &DaemonConfig) -> StartupOptions {
     }
 }
 
+/// The IMU driver's options from the configuration: the output at `imu.output_rate_hz` (the
+/// driver refuses, before sending it, an output the line's baud rate cannot carry) and the
+/// stale timeout.
+fn imu_options(config: &DaemonConfig) -> MtiOptions {
+    let rate = u16::try_from(config.imu.output_rate_hz).unwrap_or(u16::MAX);
+    MtiOptions {
+        output: crate::imu::output_at(rate),
+        stale_after: Duration::from_millis(u64::from(config.limits.imu_stale_timeout_ms)),
+        ..MtiOptions::default()
+    }
+}
+
+/// Names the configuration's IMU settings in an IMU start-up error.
+fn imu_problem(config: &DaemonConfig, e: &crate::imu::ImuError) -> String {
+    match e {
+        crate::imu::ImuError::OutputTooLarge { .. } => format!(
+            "imu.output_rate_hz = {} Hz: {e}; lower the rate or raise imu.baud",
+            config.imu.output_rate_hz
+        ),
+        other => other.to_string(),
+    }
+}
+
 fn tick_limits(config: &DaemonConfig) -> TickLimits {
     TickLimits {
         stop_temperature_c: config.limits.temperature_stop_c,
@@ -103,7 +126,7 @@ fn tick_limits(config: &DaemonConfig) -> TickLimits {
 #[allow(clippy::too_many_arguments)]
 fn start_and_run<S: Transport, I: Transport>(
     bus: DynamixelBus<S>,
-    open_imu: impl FnOnce() -> Result<Mti30<I>, (String, crate::imu::ImuError)>,
+    open_imu: impl FnOnce() -> Result<Mti30<I>, (String, String)>,
     config: DaemonConfig,
     calibration: Calibration,
     make_clock: impl FnOnce() -> LoopClock,
@@ -215,10 +238,26 @@ impl Daemon {
         speed: SimSpeed,
         estop_signal: Arc<AtomicBool>,
     ) -> Result<Self, DaemonError> {
+        Self::start_sim_with(config, calibration, speed, estop_signal, |_| Ok(()))
+    }
+
+    /// As [`start_sim`](Self::start_sim), with `prepare` run on the simulated robot before
+    /// start-up (fault injection: a servo silent from the start, …).
+    ///
+    /// # Errors
+    /// `prepare`'s error, or a start-up failure.
+    pub fn start_sim_with(
+        config: DaemonConfig,
+        calibration: Calibration,
+        speed: SimSpeed,
+        estop_signal: Arc<AtomicBool>,
+        prepare: impl FnOnce(&SimRobot) -> Result<(), String>,
+    ) -> Result<Self, DaemonError> {
         let plant = PhysicsPlant::dyret(WorldConfig::default())
             .map_err(|e| DaemonError::Sim(e.to_string()))?;
         let (robot, mti) =
             SimRobot::dyret_with_mti(plant, SimConfig::default(), MtiConfig::default());
+        prepare(&robot).map_err(DaemonError::Sim)?;
         let p = parts("sim", &config, estop_signal);
         let (ready_tx, ready) = sync_channel(1);
         let r = robot.clone();
@@ -234,7 +273,8 @@ impl Daemon {
             .spawn(move || {
                 let bus = DynamixelBus::new(r.servo_port(), BusConfig::default());
                 let imu_port = r.imu_port();
-                let stale = Duration::from_millis(u64::from(config.limits.imu_stale_timeout_ms));
+                let imu_options = imu_options(&config);
+                let imu_config = config.clone();
                 let period = config.control.period();
                 let truth_robot = r.clone();
                 let truth: GroundTruth = Box::new(move || {
@@ -247,15 +287,10 @@ impl Daemon {
                 start_and_run(
                     bus,
                     move || {
-                        Mti30::open(
-                            imu_port,
-                            None,
-                            MtiOptions {
-                                stale_after: stale,
-                                ..MtiOptions::default()
-                            },
-                        )
-                        .map_err(|e| ("the simulated IMU line".to_owned(), e))
+                        Mti30::open(imu_port, None, imu_options).map_err(|e| {
+                            let problem = imu_problem(&imu_config, &e);
+                            ("the simulated IMU line".to_owned(), problem)
+                        })
                     },
                     config,
                     calibration,
@@ -309,18 +344,15 @@ impl Daemon {
                     ..BusConfig::default()
                 };
                 let bus = DynamixelBus::new(servo, bus_config);
-                let stale = Duration::from_millis(u64::from(config.limits.imu_stale_timeout_ms));
+                let options = imu_options(&config);
+                let imu_config = config.clone();
                 let period = config.control.period();
                 start_and_run(
                     bus,
                     move || {
-                        let options = MtiOptions {
-                            stale_after: stale,
-                            ..MtiOptions::default()
-                        };
+                        let out = options.output;
                         let r = if probe {
                             Mti30::probe(imu, serial_baud_switch(), options).and_then(|mut m| {
-                                let out = crate::imu::default_output();
                                 m.configure_output(&out)?;
                                 m.start_measurement()?;
                                 Ok(m)
@@ -328,7 +360,7 @@ impl Daemon {
                         } else {
                             Mti30::open(imu, Some(serial_baud_switch()), options)
                         };
-                        r.map_err(|e| (imu_path, e))
+                        r.map_err(|e| (imu_path, imu_problem(&imu_config, &e)))
                     },
                     config,
                     calibration,

@@ -134,15 +134,15 @@ impl Drop for ServerHandle {
     }
 }
 
-/// Binds the socket at `path` (mode 0660), starts serving `service` on a runtime of its own and
-/// returns once the socket listens.
-///
-/// A stale socket file (nobody listening) is replaced; a live one is refused.
+/// Checks that a server could bind `path`: its directory exists, nobody listens there and
+/// nothing that is not a socket is in the way; a stale socket file (nobody listening) is
+/// removed. The daemon calls this *before* start-up, so a second daemon on the same socket is
+/// refused before it touches the serial ports (a start-up would ping, configure and move the
+/// servos the first daemon drives).
 ///
 /// # Errors
-/// The directory is missing, another process listens there, something else is in the way, or
-/// binding failed.
-pub fn spawn_server(path: &Path, service: Arc<dyn Service>) -> Result<ServerHandle, SocketError> {
+/// As [`spawn_server`].
+pub fn check_free(path: &Path) -> Result<(), SocketError> {
     let io_err = |what: &'static str| {
         let path = path.to_path_buf();
         move |source| SocketError::Io { path, what, source }
@@ -164,6 +164,23 @@ pub fn spawn_server(path: &Path, service: Arc<dyn Service>) -> Result<ServerHand
         Err(e) if e.kind() == io::ErrorKind::NotFound => {}
         Err(e) => return Err(io_err("inspecting")(e)),
     }
+    Ok(())
+}
+
+/// Binds the socket at `path` (mode 0660), starts serving `service` on a runtime of its own and
+/// returns once the socket listens.
+///
+/// A stale socket file (nobody listening) is replaced; a live one is refused.
+///
+/// # Errors
+/// The directory is missing, another process listens there, something else is in the way, or
+/// binding failed.
+pub fn spawn_server(path: &Path, service: Arc<dyn Service>) -> Result<ServerHandle, SocketError> {
+    let io_err = |what: &'static str| {
+        let path = path.to_path_buf();
+        move |source| SocketError::Io { path, what, source }
+    };
+    check_free(path)?;
     let listener = std::os::unix::net::UnixListener::bind(path).map_err(io_err("binding"))?;
     std::fs::set_permissions(path, std::fs::Permissions::from_mode(SOCKET_MODE))
         .map_err(io_err("setting the mode"))?;

@@ -25,7 +25,7 @@ use crate::actuators::{ActuatorBoard, ActuatorError, ChannelSet};
 use crate::config::ServoSettings;
 use crate::control::ControlTick;
 use crate::dynamixel::{BusError, DeviceModel, DynamixelBus};
-use crate::imu::{ImuError, ImuSample, Mti30};
+use crate::imu::{ImuSample, Mti30};
 use crate::robot::{Calibration, Joint, JointKind, JOINT_COUNT};
 use crate::transport::Transport;
 
@@ -149,9 +149,9 @@ pub struct Devices<S: Transport, I: Transport> {
 ///
 /// # Errors
 /// The first missing or misbehaving device, as a [`StartupError`] naming it and its port.
-pub fn bring_up<S: Transport, I: Transport>(
+pub fn bring_up<S: Transport, I: Transport, E: std::fmt::Display>(
     mut bus: DynamixelBus<S>,
-    open_imu: impl FnOnce() -> Result<Mti30<I>, (String, ImuError)>,
+    open_imu: impl FnOnce() -> Result<Mti30<I>, (String, E)>,
     calibration: &Calibration,
     options: &StartupOptions,
     wait: &mut dyn FnMut(Duration),

@@ -68,10 +68,15 @@ pub const USUAL_BAUDS: [u32; 6] = [115_200, 921_600, 460_800, 230_400, 2_000_000
 /// The default output: PacketCounter, SampleTimeFine, Quaternion, Acceleration, RateOfTurn, StatusWord,
 /// each at 100 Hz (f32, ENU): 73-byte messages, 7300 B/s, fits 115200 baud.
 pub fn default_output() -> OutputConfiguration {
+    output_at(100)
+}
+
+/// The items of [`default_output`], each at `rate_hz` (the daemon's `imu.output_rate_hz`).
+pub fn output_at(rate_hz: u16) -> OutputConfiguration {
     let mut cfg = OutputConfiguration::new();
     for xdi in [0x1020, 0x1060, 0x2010, 0x4020, 0x8020, 0xE020] {
         // Six settings always fit in 32.
-        let _ = cfg.push(OutputSetting::new(xdi, 100));
+        let _ = cfg.push(OutputSetting::new(xdi, rate_hz));
     }
     cfg
 }
