@@ -56,6 +56,8 @@ enum Command {
     Stop(cli::control::SimpleArgs),
     /// Print the daemon's events as JSON lines.
     Events(cli::control::EventsArgs),
+    /// Reboot the servos with a hardware alert (clears it); torque stays off, then `rest`.
+    Reboot(cli::control::SimpleArgs),
     /// Run or resume an experiment on a deterministic fake robot (for the kill -9 test).
     #[command(name = "__fake-experiment", hide = true)]
     FakeExperiment(cli::fake_experiment::FakeExperimentArgs),
@@ -87,6 +89,7 @@ fn main() -> anyhow::Result<()> {
         Command::Walk(args) => cli::control::run_walk(&args),
         Command::Stop(args) => cli::control::run_stop(&args),
         Command::Events(args) => cli::control::run_events(&args),
+        Command::Reboot(args) => cli::control::run_reboot(&args),
         Command::FakeExperiment(args) => cli::fake_experiment::run(&args),
     }
 }

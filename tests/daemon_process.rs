@@ -9,7 +9,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use dyret::daemon::api::{ErrorKind, Event, RobotState, ServerMessage, StatusReport, MAX_REQUEST_BYTES};
+use dyret::daemon::api::{
+    ErrorKind, Event, RobotState, ServerMessage, StatusReport, MAX_REQUEST_BYTES,
+};
 use dyret::daemon::client::Client;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -53,9 +55,16 @@ impl Proc {
                 return;
             }
             if let Some(status) = self.child.as_mut().unwrap().try_wait().expect("try_wait") {
-                panic!("the daemon exited ({status}) during start-up:\n{}", self.stderr());
+                panic!(
+                    "the daemon exited ({status}) during start-up:\n{}",
+                    self.stderr()
+                );
             }
-            assert!(Instant::now() < end, "no socket after {wall:?}:\n{}", self.stderr());
+            assert!(
+                Instant::now() < end,
+                "no socket after {wall:?}:\n{}",
+                self.stderr()
+            );
             std::thread::sleep(Duration::from_millis(20));
         }
     }
@@ -123,7 +132,11 @@ impl Proc {
                 self.child = None;
                 return status;
             }
-            assert!(Instant::now() < end, "still running after {wall:?}:\n{}", self.stderr());
+            assert!(
+                Instant::now() < end,
+                "still running after {wall:?}:\n{}",
+                self.stderr()
+            );
             std::thread::sleep(Duration::from_millis(20));
         }
     }
@@ -170,8 +183,12 @@ struct Raw {
 impl Raw {
     fn connect(path: &Path) -> Self {
         let stream = UnixStream::connect(path).unwrap();
-        stream.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
-        stream.set_write_timeout(Some(Duration::from_secs(10))).unwrap();
+        stream
+            .set_read_timeout(Some(Duration::from_secs(10)))
+            .unwrap();
+        stream
+            .set_write_timeout(Some(Duration::from_secs(10)))
+            .unwrap();
         Self {
             writer: stream.try_clone().unwrap(),
             reader: BufReader::new(stream),
@@ -305,7 +322,6 @@ fn malformed_case(rng: &mut ChaCha8Rng, n: u64) -> (Vec<u8>, ErrorKind, Option<u
     }
 }
 
-
 /// The datagrams received on the fake systemd socket so far.
 fn notifications(socket: &UnixDatagram, into: &mut Vec<String>) {
     let mut buf = [0u8; 512];
@@ -335,25 +351,60 @@ fn the_real_daemon_process_end_to_end() {
     systemd
         .set_read_timeout(Some(Duration::from_millis(50)))
         .unwrap();
+    // Like systemd, read every notification as it comes.
+    let received = std::sync::Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+    let stop_reading = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let reader = {
+        let received = received.clone();
+        let stop = stop_reading.clone();
+        std::thread::spawn(move || {
+            while !stop.load(std::sync::atomic::Ordering::SeqCst) {
+                let mut got = Vec::new();
+                notifications(&systemd, &mut got);
+                received.lock().unwrap().extend(got);
+            }
+        })
+    };
     let mut d = Proc::spawn(&[], Some(&notify_path));
     d.wait_ready(Duration::from_secs(60));
 
-    // Start-up reached the rest pose; timing statistics are in the status.
-    let s = d.wait_state(RobotState::Resting, Duration::from_secs(10));
+    // Start-up reached the rest pose; timing statistics are in the status (published every
+    // 5 ticks: the very first status may come before the first tick).
+    d.wait_state(RobotState::Resting, Duration::from_secs(10));
+    let end = Instant::now() + Duration::from_secs(5);
+    let s = loop {
+        let s = d.status();
+        if s.timing.ticks > 0 || Instant::now() > end {
+            break s;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(s.state, RobotState::Resting, "{:?}", s.reason);
     assert_eq!(s.backend, "sim");
     assert_eq!(s.servos.len(), 12);
     assert!(s.servos.iter().all(|v| v.torque_on), "{:?}", s.servos);
-    assert!(s.timing.ticks > 0 && s.timing.rate_hz == 100.0, "{:?}", s.timing);
-    assert!(s.timing.period_mean_ms > 9.0 && s.timing.period_mean_ms < 11.0, "{:?}", s.timing);
+    assert!(
+        s.timing.ticks > 0 && s.timing.rate_hz == 100.0,
+        "{:?}",
+        s.timing
+    );
+    assert!(
+        s.timing.period_mean_ms > 9.0 && s.timing.period_mean_ms < 11.0,
+        "{:?}",
+        s.timing
+    );
     assert!(s.imu.as_ref().is_some_and(|i| i.samples > 0), "{:?}", s.imu);
 
     // READY=1, then WATCHDOG=1 while the loop ticks.
-    let mut got = Vec::new();
     let end = Instant::now() + Duration::from_secs(10);
-    while !(got.iter().any(|m| m == "READY=1") && got.iter().any(|m| m == "WATCHDOG=1")) {
+    let got = loop {
+        let got = received.lock().unwrap().clone();
+        if got.iter().any(|m| m == "READY=1") && got.iter().any(|m| m == "WATCHDOG=1") {
+            break got;
+        }
         assert!(Instant::now() < end, "notifications: {got:?}");
-        notifications(&systemd, &mut got);
-    }
+        std::thread::sleep(Duration::from_millis(20));
+    };
     assert_eq!(got.first().map(String::as_str), Some("READY=1"), "{got:?}");
 
     // A second daemon on the same socket is refused, before start-up, while the first runs.
@@ -368,8 +419,14 @@ fn the_real_daemon_process_end_to_end() {
             && log.contains(d.socket.to_str().unwrap()),
         "{log}"
     );
-    assert!(!log.contains("servo found"), "the second daemon touched the bus:\n{log}");
-    assert!(d.socket.exists(), "the second daemon removed the first one's socket");
+    assert!(
+        !log.contains("servo found"),
+        "the second daemon touched the bus:\n{log}"
+    );
+    assert!(
+        d.socket.exists(),
+        "the second daemon removed the first one's socket"
+    );
 
     // 1,000 malformed requests, each answered with one error line.
     let mut rng = ChaCha8Rng::seed_from_u64(11);
@@ -419,7 +476,12 @@ fn the_real_daemon_process_end_to_end() {
     let ended = next_event(&mut events, Duration::from_secs(30), |e| {
         matches!(e, Event::WalkEnded { .. })
     });
-    let Event::WalkEnded { reason, elapsed_s, distance_m } = ended else {
+    let Event::WalkEnded {
+        reason,
+        elapsed_s,
+        distance_m,
+    } = ended
+    else {
         unreachable!()
     };
     eprintln!("walk ended: {reason}, {elapsed_s:.2} s, {distance_m:?} m");
@@ -433,9 +495,11 @@ fn the_real_daemon_process_end_to_end() {
     let s = d.status();
     assert_eq!(s.state, RobotState::Estopped);
     assert!(s.estopped && s.servos.iter().all(|v| !v.torque_on));
-    next_event(&mut events, Duration::from_secs(5), |e| {
-        matches!(e, Event::Estop { source, .. } if source == "socket")
-    });
+    next_event(
+        &mut events,
+        Duration::from_secs(5),
+        |e| matches!(e, Event::Estop { source, .. } if source == "socket"),
+    );
 
     // E-stop by SIGUSR1, within one tick.
     d.cli_ok(&["rest"]);
@@ -444,7 +508,12 @@ fn the_real_daemon_process_end_to_end() {
     let e = next_event(&mut events, Duration::from_secs(5), |e| {
         matches!(e, Event::Estop { .. })
     });
-    let Event::Estop { source, requested_tick, effective_tick } = e else {
+    let Event::Estop {
+        source,
+        requested_tick,
+        effective_tick,
+    } = e
+    else {
         unreachable!()
     };
     assert_eq!(source, "SIGUSR1");
@@ -487,9 +556,12 @@ fn the_real_daemon_process_end_to_end() {
         ended |= matches!(&e, Event::WalkEnded { reason, .. } if reason == "shutdown");
     }
     assert!(ended, "no WalkEnded(shutdown) event");
-    let mut got = Vec::new();
-    notifications(&systemd, &mut got);
+    stop_reading.store(true, std::sync::atomic::Ordering::SeqCst);
+    reader.join().unwrap();
+    let got = received.lock().unwrap().clone();
     assert!(got.iter().any(|m| m == "STOPPING=1"), "{got:?}");
+    let pings = got.iter().filter(|m| *m == "WATCHDOG=1").count();
+    eprintln!("notifications: READY=1, {pings} × WATCHDOG=1, STOPPING=1");
 }
 
 #[test]
@@ -525,7 +597,10 @@ fn start_with(
 fn start_sim_refuses_a_silent_servo_naming_it() {
     let err = start_with(dyret::config::DaemonConfig::default(), |robot| {
         robot
-            .inject(dyret_sim::Fault::Silence { id: 7, silent: true })
+            .inject(dyret_sim::Fault::Silence {
+                id: 7,
+                silent: true,
+            })
             .map_err(|e| e.to_string())
     })
     .expect_err("started without servo 7");
@@ -539,7 +614,7 @@ fn start_sim_refuses_a_silent_servo_naming_it() {
 #[test]
 fn start_up_applies_the_configured_imu_output_rate() {
     let mut config = dyret::config::DaemonConfig::default();
-    config.imu.output_rate_hz = 200;
+    config.imu.output_rate_hz = 50;
     let d = start_with(config, |_| Ok(())).expect("start-up");
     let service = d.service();
     let status = || match dyret::daemon::api::Service::handle(
@@ -549,8 +624,15 @@ fn start_up_applies_the_configured_imu_output_rate() {
         Ok(dyret::daemon::api::Response::Status(s)) => *s,
         other => panic!("{other:?}"),
     };
-    let first = status();
     let end = Instant::now() + Duration::from_secs(20);
+    let first = loop {
+        let s = status();
+        if s.imu.is_some() {
+            break s;
+        }
+        assert!(Instant::now() < end);
+        std::thread::sleep(Duration::from_millis(5));
+    };
     let last = loop {
         let s = status();
         if s.timing.ticks >= first.timing.ticks + 500 {
@@ -562,8 +644,11 @@ fn start_up_applies_the_configured_imu_output_rate() {
     let samples = last.imu.unwrap().samples - first.imu.unwrap().samples;
     let ticks = last.timing.ticks - first.timing.ticks;
     let per_tick = samples as f64 / ticks as f64;
-    // 200 Hz output at the 100 Hz loop: two samples a tick (the default would give one).
-    assert!((1.8..=2.2).contains(&per_tick), "{samples} samples in {ticks} ticks");
+    // 50 Hz output at the 100 Hz loop: a sample every other tick (the default gives one a tick).
+    assert!(
+        (0.45..=0.55).contains(&per_tick),
+        "{samples} samples in {ticks} ticks"
+    );
     d.shutdown();
 }
 
@@ -572,12 +657,75 @@ fn start_up_refuses_an_imu_rate_the_baud_cannot_carry() {
     let mut config = dyret::config::DaemonConfig::default();
     // The configuration file's own check (`DaemonConfig::load`) refuses this too; here the
     // driver's check, which also covers a probed baud rate.
-    config.imu.output_rate_hz = 400;
+    config.imu.output_rate_hz = 200;
     let err = start_with(config, |_| Ok(())).expect_err("started");
     let text = err.to_string();
     assert!(
-        text.starts_with("start-up: IMU on the simulated IMU line: imu.output_rate_hz = 400 Hz:")
+        text.starts_with("start-up: IMU on the simulated IMU line: imu.output_rate_hz = 200 Hz:")
             && text.ends_with("lower the rate or raise imu.baud"),
         "{text}"
     );
+}
+
+#[test]
+fn after_a_hardware_alert_torque_and_rest_are_refused_until_the_servos_are_rebooted() {
+    use dyret::daemon::api::{Request, Response, Service};
+    let d = start_with(dyret::config::DaemonConfig::default(), |_| Ok(())).expect("start-up");
+    let service = d.service();
+    let status = || match service.handle(Request::Status) {
+        Ok(Response::Status(s)) => *s,
+        other => panic!("{other:?}"),
+    };
+    let mut events = service.subscribe();
+    // Overload (bit 5): in the default Shutdown item, so the servo turns its torque off.
+    d.sim_robot()
+        .unwrap()
+        .inject(dyret_sim::Fault::HardwareAlert { id: 4, bits: 0x20 })
+        .expect("inject");
+    let end = Instant::now() + Duration::from_secs(10);
+    loop {
+        match events.try_recv() {
+            Ok(Event::Fault { fault, detail, .. })
+                if fault == dyret::daemon::api::FaultKind::HardwareAlert =>
+            {
+                assert!(detail.contains("servo 4 (fr_femur)"), "{detail}");
+                break;
+            }
+            Ok(_) => {}
+            Err(_) => std::thread::sleep(Duration::from_millis(2)),
+        }
+        assert!(Instant::now() < end, "no hardware-alert fault");
+    }
+    for request in [Request::Torque { on: true }, Request::Rest] {
+        let err = service.handle(request.clone()).expect_err("allowed");
+        assert_eq!(err.kind, ErrorKind::NotAllowed, "{request:?}: {err}");
+        assert!(
+            err.message
+                .contains("servo 4 (fr_femur) has a hardware alert")
+                && err.message.contains("dyret reboot"),
+            "{}",
+            err.message
+        );
+    }
+    service.handle(Request::RebootServos).expect("reboot");
+    let s = status();
+    assert_eq!(s.state, RobotState::Idle, "{:?}", s.reason);
+    // The next ticks read the servo without its alert; rest is allowed again.
+    std::thread::sleep(Duration::from_millis(50));
+    let s = status();
+    assert_eq!(s.servos[4].hardware_error, 0, "{:?}", s.servos[4]);
+    service
+        .handle(Request::Rest)
+        .expect("rest after the reboot");
+    let end = Instant::now() + Duration::from_secs(5);
+    while status().state != RobotState::Resting {
+        assert!(Instant::now() < end);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(status().servos.iter().all(|v| v.torque_on));
+    let err = service
+        .handle(Request::RebootServos)
+        .expect_err("nothing to reboot");
+    assert_eq!(err.kind, ErrorKind::NotAllowed);
+    d.shutdown();
 }

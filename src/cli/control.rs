@@ -1,4 +1,4 @@
-//! `dyret status`, `estop`, `torque on|off`, `rest`, `walk`, `stop`, `events`: clients of the
+//! `dyret status`, `estop`, `torque on|off`, `rest`, `walk`, `stop`, `reboot`, `events`: clients of the
 //! daemon's control socket.
 
 use std::fmt::Write as _;
@@ -138,6 +138,12 @@ pub fn run_estop(args: &SimpleArgs) -> anyhow::Result<()> {
 /// Runs `dyret rest`.
 pub fn run_rest(args: &SimpleArgs) -> anyhow::Result<()> {
     print_ok(&send(&args.socket, Request::Rest)?);
+    Ok(())
+}
+
+/// Runs `dyret reboot`.
+pub fn run_reboot(args: &SimpleArgs) -> anyhow::Result<()> {
+    print_ok(&send(&args.socket, Request::RebootServos)?);
     Ok(())
 }
 

@@ -79,7 +79,10 @@ pub fn run(args: &DaemonArgs) -> anyhow::Result<()> {
     let socket_path = config.paths.socket.clone();
     // Before start-up: a second daemon must not touch the devices the first one drives.
     socket::check_free(&socket_path).context("refusing to start")?;
-    tracing::info!(backend = if args.sim { "sim" } else { "hardware" }, "start-up");
+    tracing::info!(
+        backend = if args.sim { "sim" } else { "hardware" },
+        "start-up"
+    );
     let daemon = if args.sim {
         let silent = args.sim_silent_servo.clone();
         Daemon::start_sim_with(config, calibration, args.sim_speed, estop, move |robot| {
@@ -126,10 +129,14 @@ pub fn run(args: &DaemonArgs) -> anyhow::Result<()> {
     if let Some(n) = &notifier {
         let _ = n.stopping();
     }
-    server.shutdown();
-    tracing::info!(socket = %socket_path.display(), "control socket closed and removed");
+    // The loop first (stop the gait, rest pose, torque off), with the socket still up, so
+    // subscribers see the walk end and the last state changes; then the socket.
     let healthy = daemon.is_running();
     daemon.shutdown();
+    // Let the connection tasks forward the last events.
+    std::thread::sleep(Duration::from_millis(100));
+    server.shutdown();
+    tracing::info!(socket = %socket_path.display(), "control socket closed and removed");
     tracing::info!("stopped");
     if !healthy {
         anyhow::bail!("the control loop ended unexpectedly");

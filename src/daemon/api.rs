@@ -88,6 +88,10 @@ pub enum Request {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         distance_m: Option<f64>,
     },
+    /// Reboot every servo that reports a hardware alert (a Dynamixel servo turns its torque off
+    /// on an alert and only a Reboot clears it), then re-apply the start-up settings. Torque
+    /// stays off; `rest` afterwards. Refused while walking.
+    RebootServos,
 }
 
 /// One line from the daemon. The JSON tag is `type`.

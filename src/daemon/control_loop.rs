@@ -196,6 +196,8 @@ pub enum Command {
     SetLegLengths([f64; 8]),
     /// Rest pose, torque off, leave the loop.
     Shutdown,
+    /// Reboot the servos with a hardware alert and re-apply their settings; torque stays off.
+    RebootServos,
 }
 
 /// A command and where to acknowledge it.
@@ -411,8 +413,8 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         let i = self.sensed.servos.iter().position(|s| s.alert)?;
         Some(format!(
             "servo {} ({}) has a hardware alert (Hardware Error Status 0x{:02X}): it keeps its \
-             torque off until it is rebooted; check it, then reboot it (power-cycle the servos) \
-             before torque on or rest",
+             torque off until it is rebooted: check it, then `dyret reboot`, then torque on or \
+             rest",
             self.ids[i],
             Joint::ALL[i],
             self.sensed.servos[i].hardware_error
@@ -519,7 +521,66 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 Ok(now)
             }
             Command::Shutdown => Ok(now),
+            Command::RebootServos => self.reboot_alerting().map(|()| now),
         }
+    }
+
+    /// Reboots every servo whose last status carried the alert bit, re-applies what start-up
+    /// set (Status Return Level, gains, Profile Velocity, Bus Watchdog: RAM, reset by a reboot;
+    /// Return Delay Time is in EEPROM) and leaves torque off.
+    fn reboot_alerting(&mut self) -> Result<(), ApiError> {
+        if matches!(self.mode, Mode::Walking(_)) {
+            return Err(ApiError::new(ErrorKind::NotAllowed, "walking: stop first"));
+        }
+        let failed = |what: String| ApiError::new(ErrorKind::Failed, what);
+        let alerting: Vec<usize> = (0..JOINT_COUNT)
+            .filter(|&i| self.sensed.servos[i].alert)
+            .collect();
+        if alerting.is_empty() {
+            return Err(ApiError::new(
+                ErrorKind::NotAllowed,
+                "no servo reports a hardware alert",
+            ));
+        }
+        // Torque off everywhere first: the rebooted servos come back with torque off.
+        self.end_walk("reboot");
+        self.torque(false);
+        let s = self.config.servo_settings.clone();
+        for &i in &alerting {
+            let id = self.ids[i];
+            let joint = Joint::ALL[i];
+            let what = |step: &str, e: crate::dynamixel::BusError| {
+                failed(format!("servo {id} ({joint}): {step}: {e}"))
+            };
+            tracing::warn!(id, joint = %joint, "rebooting after a hardware alert");
+            self.tick.bus.reboot(id).map_err(|e| what("reboot", e))?;
+            self.tick
+                .bus
+                .set_status_return_level(id, s.status_return_level)
+                .map_err(|e| what("setting Status Return Level", e))?;
+            let kind = joint.kind;
+            for (field, value) in [
+                (&mx::POSITION_P_GAIN, s.position_p_gain.get(kind)),
+                (&mx::POSITION_I_GAIN, s.position_i_gain.get(kind)),
+                (&mx::POSITION_D_GAIN, s.position_d_gain.get(kind)),
+            ] {
+                self.tick
+                    .bus
+                    .write_field(id, field, i64::from(value))
+                    .map_err(|e| what(field.name, e))?;
+            }
+        }
+        self.profile(true);
+        startup::arm_bus_watchdog(&mut self.tick.bus, &self.ids, s.bus_watchdog_ms)
+            .map_err(|e| failed(format!("arming the bus watchdog: {e}")))?;
+        self.safety.clear(FaultKind::HardwareAlert);
+        for &i in &alerting {
+            self.sensed.servos[i].alert = false;
+        }
+        if !matches!(self.mode, Mode::Estopped | Mode::CoolingDown) {
+            self.set_mode(Mode::Idle, "servos rebooted after a hardware alert");
+        }
+        Ok(())
     }
 
     fn fault(&mut self, kind: FaultKind, detail: String) {

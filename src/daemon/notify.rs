@@ -65,6 +65,9 @@ impl Notifier {
             return Err(NotifyError::BadAddress(address.to_owned()));
         };
         let socket = UnixDatagram::unbound().map_err(io)?;
+        // Never block the daemon (and its SIGTERM handling) on a full notification queue: a
+        // notification that cannot be queued now fails with `WouldBlock` instead.
+        socket.set_nonblocking(true).map_err(io)?;
         Ok(Self {
             socket,
             address: socket_address,

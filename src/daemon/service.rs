@@ -155,6 +155,10 @@ impl Service for DaemonService {
             }
             Request::Stop => Ok(Self::ok("holding", self.command(Command::Stop)?)),
             Request::Subscribe => Ok(Response::Subscribed),
+            Request::RebootServos => Ok(Self::ok(
+                "rebooted the servos with a hardware alert (torque off; rest to stand)",
+                self.command(Command::RebootServos)?,
+            )),
             Request::ExperimentStart { .. }
             | Request::Experiments
             | Request::Experiment { .. }

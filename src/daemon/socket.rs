@@ -64,6 +64,7 @@ pub const KNOWN_COMMANDS: &[&str] = &[
     "experiments",
     "experiment",
     "operator",
+    "reboot_servos",
 ];
 
 /// Why the server could not start.
@@ -544,6 +545,7 @@ mod tests {
                 action: OperatorAction::Continue,
                 distance_m: None,
             },
+            Request::RebootServos,
         ];
         assert_eq!(all.len(), KNOWN_COMMANDS.len());
         for (request, name) in all.into_iter().zip(KNOWN_COMMANDS) {
