@@ -108,3 +108,42 @@ fn sysusers_puts_the_user_in_dialout() {
     assert!(lines.iter().any(|l| l.starts_with("u dyret ")), "{lines:?}");
     assert!(lines.contains(&"m dyret dialout"), "{lines:?}");
 }
+
+#[test]
+fn exec_start_parses_with_the_real_cli() {
+    let exec = value("ExecStart");
+    let words: Vec<&str> = exec.split_whitespace().collect();
+    assert!(words[0].ends_with("/dyret"), "{exec}");
+    assert_eq!(words[1], "daemon", "{exec}");
+    let bin = env!("CARGO_BIN_EXE_dyret");
+    let help = std::process::Command::new(bin)
+        .args(["daemon", "--help"])
+        .output()
+        .expect("dyret daemon --help");
+    assert!(help.status.success());
+    let help = String::from_utf8_lossy(&help.stdout);
+    for flag in words[2..].iter().filter(|w| w.starts_with("--")) {
+        assert!(
+            help.contains(flag),
+            "{flag} of ExecStart is not in `dyret daemon --help`:\n{help}"
+        );
+    }
+    // The whole command line parses (clap checks the arguments before --help; nothing starts).
+    let mut args: Vec<&str> = words[1..].to_vec();
+    args.push("--help");
+    let out = std::process::Command::new(bin)
+        .args(&args)
+        .output()
+        .expect("dyret daemon … --help");
+    assert!(
+        out.status.success(),
+        "{exec}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // The configuration it names is the shipped example's place, and the example parses.
+    DaemonConfig::load(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/systemd/dyret.toml"
+    )))
+    .expect("systemd/dyret.toml");
+}
