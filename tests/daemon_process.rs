@@ -685,9 +685,11 @@ fn after_a_hardware_alert_torque_and_rest_are_refused_until_the_servos_are_reboo
     let end = Instant::now() + Duration::from_secs(10);
     loop {
         match events.try_recv() {
-            Ok(Event::Fault { fault, detail, .. })
-                if fault == dyret::daemon::api::FaultKind::HardwareAlert =>
-            {
+            Ok(Event::Fault {
+                fault: dyret::daemon::api::FaultKind::HardwareAlert,
+                detail,
+                ..
+            }) => {
                 assert!(detail.contains("servo 4 (fr_femur)"), "{detail}");
                 break;
             }
