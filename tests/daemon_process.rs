@@ -612,9 +612,10 @@ fn start_sim_refuses_a_silent_servo_naming_it() {
 }
 
 #[test]
-fn start_up_applies_the_configured_imu_output_rate() {
+fn start_up_applies_the_configured_imu_output_rate_and_filter_profile() {
     let mut config = dyret::config::DaemonConfig::default();
     config.imu.output_rate_hz = 50;
+    config.imu.filter_profile = dyret::config::FilterProfile::VruGeneral;
     let d = start_with(config, |_| Ok(())).expect("start-up");
     let service = d.service();
     let status = || match dyret::daemon::api::Service::handle(
@@ -649,6 +650,8 @@ fn start_up_applies_the_configured_imu_output_rate() {
         (0.45..=0.55).contains(&per_tick),
         "{samples} samples in {ticks} ticks"
     );
+    // And the filter profile: the config's, not the device's (general, 39).
+    assert_eq!(d.sim_imu().unwrap().with(|m| m.filter_profile()), 43);
     d.shutdown();
 }
 

@@ -53,8 +53,12 @@ fn every_typed_message_round_trips() {
             code: ErrorCode::DataOverflow,
             detail: &[],
         },
+        Message::ReqFilterProfile,
+        Message::SetFilterProfile(43),
+        Message::FilterProfile(39),
+        Message::SetFilterProfileAck,
         Message::Other {
-            mid: MessageId(0x64),
+            mid: MessageId(0x7A),
             payload: &[0x00, 0x2A],
         },
     ];

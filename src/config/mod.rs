@@ -143,6 +143,20 @@ pub enum FilterProfile {
     VruGeneral,
 }
 
+impl FilterProfile {
+    /// The profile's number in SetFilterProfile (MTi 10/100 series).
+    #[must_use]
+    pub fn xbus_number(self) -> u16 {
+        match self {
+            Self::General => 39,
+            Self::HighMagDep => 40,
+            Self::Dynamic => 41,
+            Self::LowMagDep => 42,
+            Self::VruGeneral => 43,
+        }
+    }
+}
+
 /// The Xsens MTi-30 on its own USB serial port.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

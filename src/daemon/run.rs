@@ -104,6 +104,22 @@ fn imu_options(config: &DaemonConfig) -> MtiOptions {
     }
 }
 
+/// [`Mti30::open`] with the configuration's filter profile: connect, SetFilterProfile, the
+/// output (checked against the line first), measurement.
+fn open_mti<T: Transport>(
+    transport: T,
+    baud_switch: Option<crate::imu::BaudSwitch<T>>,
+    options: MtiOptions,
+    config: &DaemonConfig,
+) -> Result<Mti30<T>, crate::imu::ImuError> {
+    let output = options.output;
+    let mut imu = Mti30::connect(transport, baud_switch, options)?;
+    imu.set_filter_profile(config.imu.filter_profile.xbus_number())?;
+    imu.configure_output(&output)?;
+    imu.start_measurement()?;
+    Ok(imu)
+}
+
 /// Names the configuration's IMU settings in an IMU start-up error.
 fn imu_problem(config: &DaemonConfig, e: &crate::imu::ImuError) -> String {
     match e {
@@ -287,7 +303,7 @@ impl Daemon {
                 start_and_run(
                     bus,
                     move || {
-                        Mti30::open(imu_port, None, imu_options).map_err(|e| {
+                        open_mti(imu_port, None, imu_options, &imu_config).map_err(|e| {
                             let problem = imu_problem(&imu_config, &e);
                             ("the simulated IMU line".to_owned(), problem)
                         })
@@ -353,12 +369,13 @@ impl Daemon {
                         let out = options.output;
                         let r = if probe {
                             Mti30::probe(imu, serial_baud_switch(), options).and_then(|mut m| {
+                                m.set_filter_profile(imu_config.imu.filter_profile.xbus_number())?;
                                 m.configure_output(&out)?;
                                 m.start_measurement()?;
                                 Ok(m)
                             })
                         } else {
-                            Mti30::open(imu, Some(serial_baud_switch()), options)
+                            open_mti(imu, Some(serial_baud_switch()), options, &imu_config)
                         };
                         r.map_err(|e| (imu_path, imu_problem(&imu_config, &e)))
                     },
@@ -411,6 +428,11 @@ impl Daemon {
     /// The simulated robot, on the sim.
     pub fn sim_robot(&self) -> Option<&SimRobot> {
         self.sim.as_ref().map(|(r, _)| r)
+    }
+
+    /// The simulated IMU, on the sim.
+    pub fn sim_imu(&self) -> Option<&MtiHandle> {
+        self.sim.as_ref().map(|(_, m)| m)
     }
 
     /// Whether the control loop is running.

@@ -128,6 +128,7 @@ impl Rx {
                             | Message::ResetAck
                             | Message::SetBaudrateAck
                             | Message::SetOptionFlagsAck
+                            | Message::SetFilterProfileAck
                             | Message::ResetOrientationAck => Body::Empty,
                             _ => Body::Other,
                         };
@@ -533,6 +534,20 @@ impl<T: Transport> Mti30<T> {
                 request: "req_baudrate",
             }),
         }
+    }
+
+    /// Sets the sensor-fusion filter profile (SetFilterProfile, the profile's number: 39–43 on
+    /// the MTi-30). Config state; the device refuses an unknown one
+    /// ([`ImuError::Device`] with `InvalidFilterProfile`).
+    pub fn set_filter_profile(&mut self, profile: u16) -> Result<(), ImuError> {
+        self.expect_state(DeviceState::Config)?;
+        self.request(&Message::SetFilterProfile(profile))?;
+        tracing::info!(
+            device = self.transport.name(),
+            profile,
+            "filter profile set"
+        );
+        Ok(())
     }
 
     /// Sets option flags (`set` then `clear`). Config state.

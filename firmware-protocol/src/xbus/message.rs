@@ -279,6 +279,15 @@ pub enum Message<'a> {
     OptionFlags(u32),
     /// Empty reply to SetOptionFlags (0x49).
     SetOptionFlagsAck,
+    /// ReqFilterProfile (0x64, empty).
+    ReqFilterProfile,
+    /// SetFilterProfile (0x64, u16: the profile number; MTi 10/100 series: 39 general,
+    /// 40 high_mag_dep, 41 dynamic, 42 low_mag_dep, 43 vru_general).
+    SetFilterProfile(u16),
+    /// Reply to ReqFilterProfile (0x65, u16).
+    FilterProfile(u16),
+    /// Empty reply to SetFilterProfile (0x65).
+    SetFilterProfileAck,
     /// ResetOrientation (0xA4).
     ResetOrientation(ResetOrientationCode),
     /// ResetOrientationAck (0xA5).
@@ -369,6 +378,16 @@ impl<'a> Message<'a> {
                 4 => Ok(Self::OptionFlags(be_u32(p))),
                 _ => Err(bad()),
             },
+            MessageId::FILTER_PROFILE => match p {
+                [] => Ok(Self::ReqFilterProfile),
+                [hi, lo] => Ok(Self::SetFilterProfile(u16::from_be_bytes([*hi, *lo]))),
+                _ => Err(bad()),
+            },
+            MessageId::FILTER_PROFILE_ACK => match p {
+                [] => Ok(Self::SetFilterProfileAck),
+                [hi, lo] => Ok(Self::FilterProfile(u16::from_be_bytes([*hi, *lo]))),
+                _ => Err(bad()),
+            },
             MessageId::RESET_ORIENTATION => match p {
                 [hi, lo] => Ok(Self::ResetOrientation(ResetOrientationCode::from_code(
                     u16::from_be_bytes([*hi, *lo]),
@@ -415,6 +434,8 @@ impl<'a> Message<'a> {
             Self::OutputConfiguration(_) => MessageId::OUTPUT_CONFIGURATION_ACK,
             Self::ReqOptionFlags | Self::SetOptionFlags { .. } => MessageId::OPTION_FLAGS,
             Self::OptionFlags(_) | Self::SetOptionFlagsAck => MessageId::OPTION_FLAGS_ACK,
+            Self::ReqFilterProfile | Self::SetFilterProfile(_) => MessageId::FILTER_PROFILE,
+            Self::FilterProfile(_) | Self::SetFilterProfileAck => MessageId::FILTER_PROFILE_ACK,
             Self::ResetOrientation(_) => MessageId::RESET_ORIENTATION,
             Self::ResetOrientationAck => MessageId::RESET_ORIENTATION_ACK,
             Self::Error { .. } => MessageId::ERROR,
@@ -437,6 +458,10 @@ impl<'a> Message<'a> {
             Self::SetOptionFlags { .. } => "set_option_flags",
             Self::OptionFlags(_) => "option_flags",
             Self::SetOptionFlagsAck => "set_option_flags_ack",
+            Self::ReqFilterProfile => "req_filter_profile",
+            Self::SetFilterProfile(_) => "set_filter_profile",
+            Self::FilterProfile(_) => "filter_profile",
+            Self::SetFilterProfileAck => "set_filter_profile_ack",
             Self::FirmwareRev(_) => "firmware_rev",
             other => other.mid().name().unwrap_or("unknown"),
         }
@@ -457,7 +482,7 @@ impl<'a> Message<'a> {
             Self::SetBaudrate(_) | Self::Baudrate(_) => 1,
             Self::SetOutputConfiguration(c) | Self::OutputConfiguration(c) => c.payload_len(),
             Self::SetOptionFlags { .. } => 8,
-            Self::ResetOrientation(_) => 2,
+            Self::ResetOrientation(_) | Self::SetFilterProfile(_) | Self::FilterProfile(_) => 2,
             Self::Error { detail, .. } => 1 + detail.len(),
             Self::MtData2(m) => m.payload().len(),
             Self::Other { payload, .. } => payload.len(),
@@ -491,6 +516,9 @@ impl<'a> Message<'a> {
                 p[4..].copy_from_slice(&clear.to_be_bytes());
             }
             Self::ResetOrientation(code) => p.copy_from_slice(&code.code().to_be_bytes()),
+            Self::SetFilterProfile(v) | Self::FilterProfile(v) => {
+                p.copy_from_slice(&v.to_be_bytes());
+            }
             Self::Error { code, detail } => {
                 p[0] = code.code();
                 p[1..].copy_from_slice(detail);

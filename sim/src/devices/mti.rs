@@ -154,6 +154,13 @@ impl Default for MtiConfig {
     }
 }
 
+/// The MTi-30's filter profiles (SetFilterProfile numbers): general, high_mag_dep, dynamic,
+/// low_mag_dep, vru_general.
+pub const FILTER_PROFILES: std::ops::RangeInclusive<u16> = 39..=43;
+
+/// The factory filter profile, `general`.
+pub const FILTER_PROFILE_GENERAL: u16 = 39;
+
 /// The factory output configuration: PacketCounter, SampleTimeFine, Quaternion, Acceleration,
 /// RateOfTurn, StatusWord at 100 Hz (f32, ENU).
 pub fn default_stored_output() -> OutputConfiguration {
@@ -229,6 +236,7 @@ pub struct EmulatedMti {
     stored_baud: BaudRate,
     output: OutputConfiguration,
     option_flags: u32,
+    filter_profile: u16,
     /// Orientation offset from ResetOrientation, applied to the plant's orientation (w, x, y, z).
     orientation_offset: [f64; 4],
     decoder: StreamDecoder<DEFAULT_CAPACITY>,
@@ -271,6 +279,7 @@ impl EmulatedMti {
             stored_baud,
             output,
             option_flags: 0,
+            filter_profile: FILTER_PROFILE_GENERAL,
             orientation_offset: [1.0, 0.0, 0.0, 0.0],
             decoder: StreamDecoder::new(),
             pending: VecDeque::new(),
@@ -302,6 +311,11 @@ impl EmulatedMti {
     /// The output configuration in force.
     pub fn output_configuration(&self) -> &OutputConfiguration {
         &self.output
+    }
+
+    /// The filter profile in force (SetFilterProfile number).
+    pub fn filter_profile(&self) -> u16 {
+        self.filter_profile
     }
 
     /// Counters.
@@ -580,6 +594,14 @@ impl EmulatedMti {
                 self.option_flags = (self.option_flags | set) & !clear;
                 self.queue_reply(now, &Message::SetOptionFlagsAck);
             }
+            Message::ReqFilterProfile => {
+                self.queue_reply(now, &Message::FilterProfile(self.filter_profile))
+            }
+            Message::SetFilterProfile(p) if FILTER_PROFILES.contains(&p) => {
+                self.filter_profile = p;
+                self.queue_reply(now, &Message::SetFilterProfileAck);
+            }
+            Message::SetFilterProfile(_) => self.error(now, ErrorCode::InvalidFilterProfile),
             _ => self.error(now, ErrorCode::InvalidMessage),
         }
     }
