@@ -2,12 +2,11 @@
 //! notifications, and signals (SIGTERM/SIGINT: stop, rest, torque off, exit 0; SIGUSR1: e-stop).
 
 use std::path::PathBuf;
-
-use anyhow::Context as _;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use anyhow::Context as _;
 use dyret::config::{DaemonConfig, DEFAULT_CONFIG_PATH};
 use dyret::daemon::api::Service;
 use dyret::daemon::control_loop::SimSpeed;
