@@ -271,6 +271,8 @@ pub enum Command {
     },
     /// Rest pose, torque off, leave the loop.
     Shutdown,
+    /// Reboot the servos with a hardware alert and re-apply their settings; torque stays off.
+    RebootServos,
 }
 
 /// A command and where to acknowledge it.
@@ -780,6 +782,20 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         }
     }
 
+    /// Why torque cannot go on while a servo reports a hardware alert: the servo turned its
+    /// torque off itself and only a Reboot clears the alert.
+    fn hardware_alert(&self) -> Option<String> {
+        let i = self.sensed.servos.iter().position(|s| s.alert)?;
+        Some(format!(
+            "servo {} ({}) has a hardware alert (Hardware Error Status 0x{:02X}): it keeps its \
+             torque off until it is rebooted: check it, then `dyret reboot`, then torque on or \
+             rest",
+            self.ids[i],
+            Joint::ALL[i],
+            self.sensed.servos[i].hardware_error
+        ))
+    }
+
     fn refuse(kind: ErrorKind, msg: impl Into<String>) -> Result<u64, ApiError> {
         Err(ApiError::new(kind, msg))
     }
@@ -795,6 +811,9 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                         ErrorKind::NotAllowed,
                         "cooling down: torque stays off until every servo is at or below the resume temperature",
                     );
+                }
+                if let Some(r) = self.hardware_alert() {
+                    return Self::refuse(ErrorKind::NotAllowed, r);
                 }
                 self.end_walk("stop");
                 let rest = matches!(command, Command::Rest);
@@ -1075,7 +1094,66 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 Ok(now)
             }
             Command::Shutdown => Ok(now),
+            Command::RebootServos => self.reboot_alerting().map(|()| now),
         }
+    }
+
+    /// Reboots every servo whose last status carried the alert bit, re-applies what start-up
+    /// set (Status Return Level, gains, Profile Velocity, Bus Watchdog: RAM, reset by a reboot;
+    /// Return Delay Time is in EEPROM) and leaves torque off.
+    fn reboot_alerting(&mut self) -> Result<(), ApiError> {
+        if matches!(self.mode, Mode::Walking(_)) {
+            return Err(ApiError::new(ErrorKind::NotAllowed, "walking: stop first"));
+        }
+        let failed = |what: String| ApiError::new(ErrorKind::Failed, what);
+        let alerting: Vec<usize> = (0..JOINT_COUNT)
+            .filter(|&i| self.sensed.servos[i].alert)
+            .collect();
+        if alerting.is_empty() {
+            return Err(ApiError::new(
+                ErrorKind::NotAllowed,
+                "no servo reports a hardware alert",
+            ));
+        }
+        // Torque off everywhere first: the rebooted servos come back with torque off.
+        self.end_walk("reboot");
+        self.torque(false);
+        let s = self.config.servo_settings.clone();
+        for &i in &alerting {
+            let id = self.ids[i];
+            let joint = Joint::ALL[i];
+            let what = |step: &str, e: crate::dynamixel::BusError| {
+                failed(format!("servo {id} ({joint}): {step}: {e}"))
+            };
+            tracing::warn!(id, joint = %joint, "rebooting after a hardware alert");
+            self.tick.bus.reboot(id).map_err(|e| what("reboot", e))?;
+            self.tick
+                .bus
+                .set_status_return_level(id, s.status_return_level)
+                .map_err(|e| what("setting Status Return Level", e))?;
+            let kind = joint.kind;
+            for (field, value) in [
+                (&mx::POSITION_P_GAIN, s.position_p_gain.get(kind)),
+                (&mx::POSITION_I_GAIN, s.position_i_gain.get(kind)),
+                (&mx::POSITION_D_GAIN, s.position_d_gain.get(kind)),
+            ] {
+                self.tick
+                    .bus
+                    .write_field(id, field, i64::from(value))
+                    .map_err(|e| what(field.name, e))?;
+            }
+        }
+        self.profile(true);
+        startup::arm_bus_watchdog(&mut self.tick.bus, &self.ids, s.bus_watchdog_ms)
+            .map_err(|e| failed(format!("arming the bus watchdog: {e}")))?;
+        self.safety.clear(FaultKind::HardwareAlert);
+        for &i in &alerting {
+            self.sensed.servos[i].alert = false;
+        }
+        if !matches!(self.mode, Mode::Estopped | Mode::CoolingDown) {
+            self.set_mode(Mode::Idle, "servos rebooted after a hardware alert");
+        }
+        Ok(())
     }
 
     fn fault(&mut self, kind: FaultKind, detail: String) {
@@ -1418,7 +1496,12 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         self.publish();
         while self.step() {}
         self.end_job(Err(EvalFault::Interrupted));
-        self.end_walk_with("shutdown", Some(EvalFault::Interrupted));
+        if self
+            .end_walk_with("shutdown", Some(EvalFault::Interrupted))
+            .is_some()
+        {
+            tracing::info!("shutdown: gait stopped");
+        }
         let was_on = self.mode.torque_on();
         self.set_mode(Mode::Resting, "shutdown");
         if was_on {
@@ -1446,8 +1529,10 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     break;
                 }
             }
+            tracing::info!("shutdown: at the rest pose");
         }
         self.torque(false);
+        tracing::info!("shutdown: torque off");
         let _ = startup::arm_bus_watchdog(&mut self.tick.bus, &self.ids, 0);
         self.shared.running.store(false, Ordering::SeqCst);
         tracing::info!("control loop stopped");
