@@ -1338,7 +1338,9 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             }
         }
         self.findings = findings;
-        if self.safety.is_active(FaultKind::Overheated)
+        // A cool-down (the operator's, or an overheating's) ends when every servo is cool; an
+        // overheating fault also clears while e-stopped, so torque may go on again.
+        if (matches!(self.mode, Mode::CoolingDown) || self.safety.is_active(FaultKind::Overheated))
             && self.safety.cooled(&self.sensed)
             && matches!(self.mode, Mode::CoolingDown)
         {
