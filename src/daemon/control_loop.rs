@@ -1340,10 +1340,10 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         self.findings = findings;
         // A cool-down (the operator's, or an overheating's) ends when every servo is cool; an
         // overheating fault also clears while e-stopped, so torque may go on again.
-        if (matches!(self.mode, Mode::CoolingDown) || self.safety.is_active(FaultKind::Overheated))
-            && self.safety.cooled(&self.sensed)
-            && matches!(self.mode, Mode::CoolingDown)
-        {
+        let cooling = matches!(self.mode, Mode::CoolingDown);
+        let cooled = (cooling || self.safety.is_active(FaultKind::Overheated))
+            && self.safety.cooled(&self.sensed);
+        if cooled && cooling {
             self.set_mode(Mode::Idle, "cooled down");
         }
         self.run_job();
