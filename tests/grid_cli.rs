@@ -1,7 +1,8 @@
 //! `dyret grid` and `dyret report` through the binary: a grid cell gives bit-identical results
 //! (journal lines except timings, sample files, summary) with one thread and with two; a re-run
-//! skips finished experiments and resumes an interrupted one to the same result; the report of a
-//! tiny grid writes SVGs that parse, one HTML page with every SVG inlined, and CSVs that parse.
+//! skips finished experiments and resumes an interrupted one to the same result;
+//! `--discard-samples` removes only the sample files; the report of a tiny grid writes SVGs that
+//! parse, one HTML page with every SVG inlined, and CSVs that parse.
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -10,6 +11,17 @@ use std::process::{Command, Output};
 const BIN: &str = env!("CARGO_BIN_EXE_dyret");
 
 fn grid(out: &Path, complexities: &str, budgets: &str, runs: u32, threads: u32) -> Output {
+    grid_with(out, complexities, budgets, runs, threads, &[])
+}
+
+fn grid_with(
+    out: &Path,
+    complexities: &str,
+    budgets: &str,
+    runs: u32,
+    threads: u32,
+    extra: &[&str],
+) -> Output {
     let output = Command::new(BIN)
         .args([
             "grid",
@@ -26,8 +38,9 @@ fn grid(out: &Path, complexities: &str, budgets: &str, runs: u32, threads: u32) 
             "--timeout-s",
             "1",
             "--no-progress",
-            "--out",
         ])
+        .args(extra)
+        .arg("--out")
         .arg(out)
         .env_remove("RUST_BACKTRACE")
         .output()
@@ -125,6 +138,29 @@ fn a_rerun_skips_finished_experiments_and_resumes_an_interrupted_one() {
     assert_eq!(fs::read(r1.join("summary.json")).unwrap(), summary1);
     let text = fs::read_to_string(r1.join("journal.jsonl")).unwrap();
     assert_eq!(text.matches("\"event\":\"experiment_resumed\"").count(), 1);
+}
+
+#[test]
+fn discarding_samples_keeps_every_result_and_frees_the_sample_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (kept, discarded) = (tmp.path().join("kept"), tmp.path().join("discarded"));
+    grid(&kept, "0", "16", 1, 1);
+    grid_with(&discarded, "0", "16", 1, 1, &["--discard-samples"]);
+    let id = "c0-e16-r0-t1";
+    assert_eq!(files_under(&kept.join(id).join("evaluations")).len(), 16);
+    assert!(!discarded.join(id).join("evaluations").exists());
+    assert_eq!(
+        journal_without_times(&kept.join(id)),
+        journal_without_times(&discarded.join(id))
+    );
+    assert_eq!(
+        fs::read(kept.join(id).join("summary.json")).unwrap(),
+        fs::read(discarded.join(id).join("summary.json")).unwrap()
+    );
+    // An experiment that finished before loses its samples on a re-run with the flag.
+    let again = grid_with(&kept, "0", "16", 1, 1, &["--discard-samples"]);
+    assert!(String::from_utf8_lossy(&again.stderr).contains("1 finished, 0 to run"));
+    assert!(!kept.join(id).join("evaluations").exists());
 }
 
 fn parse_csv(path: &Path) -> Vec<Vec<String>> {

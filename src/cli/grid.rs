@@ -50,6 +50,12 @@ pub struct GridArgs {
     /// No progress bar (a line per finished experiment on stderr instead).
     #[arg(long)]
     pub no_progress: bool,
+    /// Delete a finished experiment's per-evaluation sample files (`evaluations/`, ≈ 0.75 MB
+    /// per evaluation in simulation); the journal and summary keep every result, and the
+    /// journal's sample file names then point at nothing. Also applied to experiments that
+    /// finished before. Without it the full paper study needs ≈ 29 GB of disk.
+    #[arg(long)]
+    pub discard_samples: bool,
 }
 
 /// The seed of run `run` of a grid with base seed `base` (splitmix64 of the pair).
@@ -136,10 +142,23 @@ struct Done {
     seconds: f64,
 }
 
+/// Removes the sample files of a finished experiment (see `--discard-samples`), and the
+/// then-empty `evaluations/` directory.
+fn discard_samples(dir: &Path) -> anyhow::Result<()> {
+    let evaluations = dir.join(dyret::supervisor::journal::EVALUATIONS_DIR);
+    match std::fs::remove_dir_all(&evaluations) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(e).with_context(|| format!("removing {}", evaluations.display()))
+        }
+        _ => Ok(()),
+    }
+}
+
 fn run_one(
     out: &Path,
     config: ExperimentConfig,
     threads: usize,
+    discard: bool,
     bar: &ProgressBar,
 ) -> anyhow::Result<Done> {
     let id = config.id.clone();
@@ -161,12 +180,17 @@ fn run_one(
         .run(&mut robot, &mut operator)
         .with_context(|| format!("experiment {id}"))?
     {
-        RunEnd::Finished(summary) => Ok(Done {
-            id,
-            hypervolume: summary.hypervolume,
-            evaluations: summary.evaluations - before,
-            seconds: started.elapsed().as_secs_f64(),
-        }),
+        RunEnd::Finished(summary) => {
+            if discard {
+                discard_samples(&out.join(&id))?;
+            }
+            Ok(Done {
+                id,
+                hypervolume: summary.hypervolume,
+                evaluations: summary.evaluations - before,
+                seconds: started.elapsed().as_secs_f64(),
+            })
+        }
         RunEnd::Aborted => bail!("experiment {id} was aborted"),
     }
 }
@@ -193,6 +217,9 @@ pub fn run(args: &GridArgs) -> anyhow::Result<()> {
             }
             done_evals += view.evaluations;
             if view.status == Status::Finished && dir.join("summary.json").exists() {
+                if args.discard_samples {
+                    discard_samples(&dir)?;
+                }
                 finished += 1;
                 continue;
             }
@@ -249,7 +276,7 @@ pub fn run(args: &GridArgs) -> anyhow::Result<()> {
                 // Spare threads (fewer experiments left than workers) go to the generations.
                 let left = n_jobs - i;
                 let per_job = (threads / left.min(workers).max(1)).max(1);
-                let result = run_one(&args.out, config, per_job, &bar);
+                let result = run_one(&args.out, config, per_job, args.discard_samples, &bar);
                 match result {
                     Ok(d) => {
                         let n = finished_count.fetch_add(1, Ordering::SeqCst) + 1;
