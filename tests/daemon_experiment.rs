@@ -144,7 +144,11 @@ fn drive(
                 // The distance walked, when asked (the operator as position source).
                 let distance_m = p.wants_distance.then_some(OPERATOR_DISTANCE_M);
                 d.service()
-                    .handle(Request::Operator { action, distance_m })
+                    .handle(Request::Operator {
+                        action,
+                        distance_m,
+                        prompt: Some(p.seq),
+                    })
                     .unwrap_or_else(|e| panic!("answering {p:?} with {action:?}: {e}"));
             }
             Event::ExperimentEnded { view, reason } => return (*view, reason),
@@ -466,6 +470,7 @@ fn answer(c: &mut Client, action: OperatorAction) {
     c.request(Request::Operator {
         action,
         distance_m: None,
+        prompt: None,
     })
     .unwrap_or_else(|e| panic!("{action:?}: {e}"));
 }
@@ -490,7 +495,7 @@ fn a_scripted_operator_continues_retries_discards_and_aborts_then_the_experiment
         Err(ClientError::Api(e)) if e.kind == ErrorKind::InvalidArgument
     ));
     assert!(matches!(
-        c.request(Request::Operator { action: OperatorAction::Continue, distance_m: None }),
+        c.request(Request::Operator { action: OperatorAction::Continue, distance_m: None, prompt: None }),
         Err(ClientError::Api(e)) if e.kind == ErrorKind::NotFound
     ));
     let Response::Experiment(v) = c
@@ -610,6 +615,7 @@ fn daemon_shutdown_aborts_the_experiment_and_a_restarted_daemon_resumes_it() {
                     .handle(Request::Operator {
                         action: OperatorAction::Continue,
                         distance_m: None,
+                        prompt: Some(p.seq),
                     })
                     .unwrap();
             }
@@ -637,6 +643,7 @@ fn daemon_shutdown_aborts_the_experiment_and_a_restarted_daemon_resumes_it() {
                         .handle(Request::Operator {
                             action,
                             distance_m: None,
+                            prompt: Some(p.seq),
                         })
                         .unwrap();
                     // Into the walk.
@@ -650,6 +657,7 @@ fn daemon_shutdown_aborts_the_experiment_and_a_restarted_daemon_resumes_it() {
                     .handle(Request::Operator {
                         action,
                         distance_m: None,
+                        prompt: Some(p.seq),
                     })
                     .unwrap();
             }

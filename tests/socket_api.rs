@@ -132,6 +132,7 @@ fn prompt(id: &str, candidate: u64, evaluations: u64, budget: u64) -> Prompt {
             OperatorAction::Abort,
         ],
         wants_distance: false,
+        seq: candidate + 1,
     }
 }
 
@@ -185,7 +186,9 @@ impl Service for FakeService {
                 });
                 Ok(Response::Experiment(Box::new(v)))
             }
-            Request::Operator { action, distance_m } => {
+            Request::Operator {
+                action, distance_m, ..
+            } => {
                 let mut answers = self.operator_answers.lock().unwrap();
                 answers.push((action, distance_m));
                 let n = answers
@@ -917,10 +920,14 @@ impl Service for SupervisedService {
                 });
                 Ok(Response::Experiment(Box::new(view)))
             }
-            Request::Operator { action, distance_m } => {
+            Request::Operator {
+                action,
+                distance_m,
+                prompt,
+            } => {
                 let operator = self.operator.lock().unwrap().clone();
                 match operator {
-                    Some(o) => o.answer(action, distance_m).map(|()| Response::Ok {
+                    Some(o) => o.answer(action, distance_m, prompt).map(|()| Response::Ok {
                         message: "answered".into(),
                         tick: None,
                     }),
@@ -1005,7 +1012,8 @@ fn a_scripted_operator_answers_a_real_experiment_over_the_socket() {
                 assert!(matches!(
                     client.request(Request::Operator {
                         action: OperatorAction::Resume,
-                        distance_m: None
+                        distance_m: None,
+                        prompt: Some(p.seq),
                     }),
                     Err(ClientError::Api(ApiError {
                         kind: ErrorKind::InvalidArgument,
@@ -1016,8 +1024,21 @@ fn a_scripted_operator_answers_a_real_experiment_over_the_socket() {
                     .request(Request::Operator {
                         action,
                         distance_m: None,
+                        prompt: Some(p.seq),
                     })
                     .unwrap();
+                // The same answer again (a double press): refused, nothing else answered.
+                assert!(matches!(
+                    client.request(Request::Operator {
+                        action,
+                        distance_m: None,
+                        prompt: Some(p.seq),
+                    }),
+                    Err(ClientError::Api(ApiError {
+                        kind: ErrorKind::NotFound,
+                        ..
+                    }))
+                ));
             }
             Event::ExperimentEnded { view, reason } => break (view, reason),
             other => panic!("unexpected event {other:?}"),
@@ -1035,7 +1056,8 @@ fn a_scripted_operator_answers_a_real_experiment_over_the_socket() {
     assert!(matches!(
         client.request(Request::Operator {
             action: OperatorAction::Continue,
-            distance_m: None
+            distance_m: None,
+            prompt: None,
         }),
         Err(ClientError::Api(ApiError {
             kind: ErrorKind::NotFound,
@@ -1052,11 +1074,12 @@ fn a_scripted_operator_answers_a_real_experiment_over_the_socket() {
         .unwrap();
     loop {
         match client.next_event(Duration::from_secs(20)).unwrap() {
-            Some(Event::Prompt(_)) => {
+            Some(Event::Prompt(p)) => {
                 client
                     .request(Request::Operator {
                         action: OperatorAction::Abort,
                         distance_m: None,
+                        prompt: Some(p.seq),
                     })
                     .unwrap();
             }

@@ -478,6 +478,18 @@ pub fn ask_prompt<R: BufRead, W: Write>(
     }
 }
 
+/// At a terminal, throws away what was typed before the prompt is shown: an Enter pressed twice
+/// at one reset prompt must not answer the next one (the robot would walk unreset). Piped input
+/// (scripts, tests) is kept: it is meant for the prompts in order. In canonical mode a terminal
+/// read returns one line, so the lock's buffer holds nothing between prompts.
+fn discard_typeahead(stdin: &std::io::Stdin) {
+    use std::io::IsTerminal;
+    if stdin.is_terminal() {
+        // Nothing to do if it fails: the prompt still works, only without the flush.
+        let _ = rustix::termios::tcflush(stdin, rustix::termios::QueueSelector::IFlush);
+    }
+}
+
 /// How long a prompt seen in `status` may wait for its own event before it is answered from the
 /// status (it was pending before this command subscribed).
 const PROMPT_EVENT_GRACE: Duration = Duration::from_millis(500);
@@ -606,6 +618,7 @@ fn run_socket(args: &EvolveArgs) -> anyhow::Result<()> {
         let Some(prompt) = prompt else { continue };
         loop {
             let answer = bar.suspend(|| {
+                discard_typeahead(&stdin);
                 let mut input = stdin.lock();
                 ask_prompt(&prompt, &mut input, &mut std::io::stderr())
             })?;
@@ -616,7 +629,11 @@ fn run_socket(args: &EvolveArgs) -> anyhow::Result<()> {
                      same command again to answer it"
                 );
             };
-            match client.request(Request::Operator { action, distance_m }) {
+            match client.request(Request::Operator {
+                action,
+                distance_m,
+                prompt: Some(prompt.seq),
+            }) {
                 Ok(_) => break,
                 Err(ClientError::Api(e)) if e.kind == ErrorKind::InvalidArgument => {
                     bar.println(format!("the daemon refused that: {}", e.message));
@@ -682,6 +699,7 @@ mod tests {
             message: "the message".into(),
             actions: actions.to_vec(),
             wants_distance,
+            seq: 4,
         }
     }
 

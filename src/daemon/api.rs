@@ -87,6 +87,12 @@ pub enum Request {
         /// At a reset prompt with the operator as position source: the distance walked, m.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         distance_m: Option<f64>,
+        /// The [`Prompt::seq`] this answers. With it, an answer that arrives after its prompt
+        /// was answered elsewhere or withdrawn is refused (`not_found`) instead of answering the
+        /// next prompt — a late "continue" must never start the next walk. Every dyret client
+        /// sends it; without it the answer goes to whichever prompt is pending.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        prompt: Option<u64>,
     },
     /// Reboot every servo that reports a hardware alert (a Dynamixel servo turns its torque off
     /// on an alert and only a Reboot clears it), then re-apply the start-up settings. Torque
@@ -357,6 +363,10 @@ pub enum PromptKind {
 /// A question to the operator from the running experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Prompt {
+    /// Numbers the daemon's prompts 1, 2, … (never reused while it runs); an answer names it
+    /// (`Request::Operator::prompt`).
+    #[serde(default)]
+    pub seq: u64,
     /// What kind.
     pub kind: PromptKind,
     /// The experiment.
@@ -493,7 +503,18 @@ mod tests {
             m.request,
             Request::Operator {
                 action: OperatorAction::Retry,
-                distance_m: None
+                distance_m: None,
+                prompt: None,
+            }
+        );
+        let m: ClientMessage =
+            serde_json::from_str(r#"{"cmd":"operator","action":"continue","prompt":12}"#).unwrap();
+        assert_eq!(
+            m.request,
+            Request::Operator {
+                action: OperatorAction::Continue,
+                distance_m: None,
+                prompt: Some(12),
             }
         );
         let m: ClientMessage =

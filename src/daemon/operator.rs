@@ -52,6 +52,8 @@ const DISTANCE_ACTIONS: &[OperatorAction] = &[A::Continue, A::Discard];
 #[derive(Debug, Default)]
 struct State {
     pending: Option<Prompt>,
+    /// The last prompt's [`Prompt::seq`].
+    last_seq: u64,
     answer: Option<(OperatorAction, Option<f64>)>,
     cancelled: bool,
 }
@@ -96,14 +98,37 @@ impl SocketOperator {
     /// # Errors
     /// `not_found` if no prompt is pending; `invalid_argument` for an action the prompt does
     /// not offer, or a missing or non-finite distance where one is wanted.
-    pub fn answer(&self, action: OperatorAction, distance_m: Option<f64>) -> Result<(), ApiError> {
+    pub fn answer(
+        &self,
+        action: OperatorAction,
+        distance_m: Option<f64>,
+        seq: Option<u64>,
+    ) -> Result<(), ApiError> {
         let mut state = self.lock();
         let Some(prompt) = &state.pending else {
             return Err(ApiError::new(
                 ErrorKind::NotFound,
-                "no prompt is pending (no experiment is waiting for the operator)",
+                match seq {
+                    Some(n) => format!(
+                        "prompt {n} is no longer pending (answered or withdrawn); no prompt is \
+                         pending now"
+                    ),
+                    None => "no prompt is pending (no experiment is waiting for the operator)"
+                        .to_string(),
+                },
             ));
         };
+        if let Some(n) = seq.filter(|n| *n != prompt.seq) {
+            return Err(ApiError::new(
+                ErrorKind::NotFound,
+                format!(
+                    "prompt {n} is no longer pending (answered or withdrawn); the pending prompt \
+                     is {} ({}): answer that one",
+                    prompt.seq,
+                    kind_name(prompt.kind)
+                ),
+            ));
+        }
         if !prompt.actions.contains(&action) {
             return Err(ApiError::new(
                 ErrorKind::InvalidArgument,
@@ -160,11 +185,13 @@ impl SocketOperator {
     }
 
     /// Publishes `prompt` and waits for its answer; `None` when cancelled.
-    fn ask(&self, prompt: Prompt) -> Option<(OperatorAction, Option<f64>)> {
+    fn ask(&self, mut prompt: Prompt) -> Option<(OperatorAction, Option<f64>)> {
         let mut state = self.lock();
         if state.cancelled {
             return None;
         }
+        state.last_seq += 1;
+        prompt.seq = state.last_seq;
         state.answer = None;
         state.pending = Some(prompt.clone());
         // No subscriber is fine: `status` shows the prompt too.
@@ -196,6 +223,8 @@ impl SocketOperator {
             message,
             actions: actions.to_vec(),
             wants_distance: false,
+            // Numbered by `ask`.
+            seq: 0,
         }
     }
 }
@@ -310,9 +339,39 @@ mod tests {
     fn answer_without_prompt_is_not_found() {
         let (tx, _rx) = broadcast::channel(8);
         let op = SocketOperator::new(tx);
-        let e = op.answer(A::Continue, None).unwrap_err();
+        let e = op.answer(A::Continue, None, None).unwrap_err();
         assert_eq!(e.kind, ErrorKind::NotFound);
         assert!(op.pending().is_none());
+    }
+
+    #[test]
+    fn a_late_answer_to_an_answered_prompt_does_not_answer_the_next() {
+        let (tx, _rx) = broadcast::channel(8);
+        let op = SocketOperator::new(tx);
+        let mut supervisor_side = op.clone();
+        let t = std::thread::spawn(move || {
+            let c = ctx();
+            [
+                supervisor_side.await_reset(&c),
+                supervisor_side.await_reset(&c),
+            ]
+        });
+        let first = wait_pending(&op);
+        op.answer(A::Continue, None, Some(first.seq)).unwrap();
+        let second = loop {
+            let p = wait_pending(&op);
+            if p.seq != first.seq {
+                break p;
+            }
+        };
+        assert!(second.seq > first.seq, "{} then {}", first.seq, second.seq);
+        // The operator's second "continue" for the first prompt arrives late.
+        let e = op.answer(A::Continue, None, Some(first.seq)).unwrap_err();
+        assert_eq!(e.kind, ErrorKind::NotFound);
+        assert!(e.message.contains("no longer pending"), "{}", e.message);
+        assert_eq!(op.pending().map(|p| p.seq), Some(second.seq));
+        op.answer(A::Abort, None, Some(second.seq)).unwrap();
+        assert_eq!(t.join().unwrap(), [A::Continue, A::Abort]);
     }
 
     #[test]
@@ -337,13 +396,13 @@ mod tests {
             );
             assert!(!p.wants_distance);
             // Resume makes no sense at a reset prompt.
-            let e = op.answer(A::Resume, None).unwrap_err();
+            let e = op.answer(A::Resume, None, None).unwrap_err();
             assert_eq!(e.kind, ErrorKind::InvalidArgument);
-            op.answer(action, None).unwrap();
+            op.answer(action, None, None).unwrap();
             // Answered once only.
             if op.pending().is_none() {
                 assert_eq!(
-                    op.answer(action, None).unwrap_err().kind,
+                    op.answer(action, None, None).unwrap_err().kind,
                     ErrorKind::NotFound
                 );
             }
@@ -373,20 +432,22 @@ mod tests {
         let p = wait_pending(&op);
         assert!(p.wants_distance);
         assert_eq!(
-            op.answer(A::Continue, None).unwrap_err().kind,
+            op.answer(A::Continue, None, None).unwrap_err().kind,
             ErrorKind::InvalidArgument
         );
         assert_eq!(
-            op.answer(A::Continue, Some(f64::NAN)).unwrap_err().kind,
+            op.answer(A::Continue, Some(f64::NAN), None)
+                .unwrap_err()
+                .kind,
             ErrorKind::InvalidArgument
         );
         assert_eq!(
-            op.answer(A::Retry, Some(1.0)).unwrap_err().kind,
+            op.answer(A::Retry, Some(1.0), None).unwrap_err().kind,
             ErrorKind::InvalidArgument
         );
-        op.answer(A::Continue, Some(1.25)).unwrap();
+        op.answer(A::Continue, Some(1.25), None).unwrap();
         wait_pending(&op);
-        op.answer(A::Discard, None).unwrap();
+        op.answer(A::Discard, None, None).unwrap();
         assert_eq!(t.join().unwrap(), (Some(1.25), None));
     }
 
@@ -399,10 +460,10 @@ mod tests {
         let p = wait_pending(&op);
         assert_eq!(p.kind, PromptKind::Paused);
         assert_eq!(
-            op.answer(A::Retry, None).unwrap_err().kind,
+            op.answer(A::Retry, None, None).unwrap_err().kind,
             ErrorKind::InvalidArgument
         );
-        op.answer(A::Resume, None).unwrap();
+        op.answer(A::Resume, None, None).unwrap();
         assert_eq!(t.join().unwrap(), A::Resume);
     }
 
@@ -425,7 +486,7 @@ mod tests {
         assert!(op.is_cancelled());
         assert!(op.pending().is_none());
         assert_eq!(
-            op.answer(A::Continue, None).unwrap_err().kind,
+            op.answer(A::Continue, None, None).unwrap_err().kind,
             ErrorKind::NotFound
         );
     }

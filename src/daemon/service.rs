@@ -448,7 +448,11 @@ impl Service for DaemonService {
                     .map_err(|e| ApiError::new(ErrorKind::Failed, e.to_string()))?;
                 Ok(Response::Experiment(Box::new(view)))
             }
-            Request::Operator { action, distance_m } => {
+            Request::Operator {
+                action,
+                distance_m,
+                prompt,
+            } => {
                 let operator = self
                     .experiments
                     .lock()
@@ -461,7 +465,7 @@ impl Service for DaemonService {
                         "no experiment is running",
                     ));
                 };
-                operator.answer(action, distance_m)?;
+                operator.answer(action, distance_m, prompt)?;
                 Ok(Response::Ok {
                     message: format!("answered {}", action_name(action)),
                     tick: None,

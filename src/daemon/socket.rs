@@ -544,6 +544,7 @@ mod tests {
             Request::Operator {
                 action: OperatorAction::Continue,
                 distance_m: None,
+                prompt: Some(3),
             },
             Request::RebootServos,
         ];
