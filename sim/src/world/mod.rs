@@ -59,10 +59,12 @@
 //!   LU factorisation and solves ~9 %, forward kinematics ~7 %, contacts ~10 %; all our code
 //!   (emulated devices, USB delivery, bus encode/decode, servo model, IMU, host drivers, gait)
 //!   ~8 % (the largest: `wire::Line::send`, frame checks, status encoding, ~1 % each). Fat LTO
-//!   with one codegen unit changed nothing measurable. A link's body jacobian is non-zero only in its own and its ancestors' columns
-//!   (the trunk's 6 and at most 3 of its leg); computing only those blocks of JᵀMJ
-//!   (`sim/patches/rapier3d-0.36.1-sparse-mass-matrix.patch`, not applied: it needs a patched
-//!   rapier) cut the step by 16–30 % side by side with a bit-identical walk — still not 100×. The
+//!   with one codegen unit made it 13 % slower. A link's body jacobian is non-zero only in its
+//!   own and its ancestors' columns (the trunk's 6 and at most 3 of its leg); computing the mass
+//!   matrix and coriolis terms on those columns only, with fixed-size arithmetic
+//!   (`sim/patches/rapier3d-0.36.1-compact-mass-matrix.patch`, not applied: it needs a patched
+//!   rapier) makes the step 1.2–1.7× faster side by side with a bit-identical walk — 49–64×,
+//!   still not 100× (see `sim/patches/README.md`). The
 //!   walk itself hardly depends on the step (bench distance 1.771 m at 1 ms, 1.773 m at 2 ms,
 //!   1.776 m at 4 ms, 1.779 m at 5 ms), and the per-step cost is nearly flat, so the real-time
 //!   factor scales with the step: 18–26× at 1 ms, 58–83× at 4 ms, 77–93× at 5 ms; the hybrid
