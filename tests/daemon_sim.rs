@@ -1,6 +1,7 @@
 //! The daemon on the simulated robot, in-process through `Service::handle` / `subscribe`, at the
-//! fastest simulated speed: start-up to the rest pose, a 30 s walk, injected faults, commanded
-//! positions within the calibrated limits, and the e-stop within one tick.
+//! fastest simulated speed: start-up to the rest pose, a 30 s walk, injected faults, a stall that
+//! trips the servos' bus watchdog, commanded positions within the calibrated limits, and the
+//! e-stop within one tick.
 
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -306,6 +307,56 @@ fn servo_torque_and_goal(d: &Daemon, id: u8) -> (u8, i64) {
             )
         })
         .unwrap()
+}
+
+fn servo_byte(d: &Daemon, id: u8, address: u16) -> u8 {
+    d.sim_robot()
+        .unwrap()
+        .with_device::<EmulatedServo, _>(id, |s| s.memory()[usize::from(address)])
+        .unwrap()
+}
+
+#[test]
+fn a_stall_longer_than_the_bus_watchdog_ends_the_walk_and_re_arms_it() {
+    let d = start();
+    wait_state(&d, RobotState::Resting, Duration::from_secs(5));
+    let armed = DaemonConfig::default().servo_settings.bus_watchdog_raw();
+    assert!(armed > 0);
+    assert_eq!(servo_byte(&d, 4, mx::BUS_WATCHDOG.address), armed);
+    let mut events = d.service().subscribe();
+    walk(&d, 20.0).expect("walk");
+    wait_state(&d, RobotState::Walking, Duration::from_secs(2));
+    // The host silent for 300 ms of simulated time, as the servos see a stalled loop: every
+    // watchdog trips, the servos stop and refuse goals.
+    d.sim_robot()
+        .unwrap()
+        .advance_by(Duration::from_millis(300));
+    let (kind, detail, invalidated) = next_fault(&mut events, Duration::from_secs(20));
+    assert_eq!(kind, FaultKind::Communication, "{detail}");
+    assert!(detail.contains("bus watchdog (100 ms) tripped"), "{detail}");
+    assert!(detail.contains("re-armed"), "{detail}");
+    assert!(invalidated, "the walk was running");
+    wait_state(&d, RobotState::Holding, Duration::from_secs(5));
+    for id in 0..12 {
+        assert_eq!(
+            servo_byte(&d, id, mx::BUS_WATCHDOG.address),
+            armed,
+            "servo {id}"
+        );
+    }
+    // Goals take effect again: a new walk moves the goals.
+    let g0 = servo_torque_and_goal(&d, 1).1;
+    walk(&d, 2.0).expect("walk after the re-arm");
+    wait_state(&d, RobotState::Walking, Duration::from_secs(2));
+    let end = Instant::now() + Duration::from_secs(20);
+    while servo_torque_and_goal(&d, 1).1 == g0 {
+        assert!(
+            Instant::now() < end,
+            "the goals did not change after the re-arm"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    d.shutdown();
 }
 
 #[test]

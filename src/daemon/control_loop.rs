@@ -422,7 +422,13 @@ pub struct ControlLoop<S: Transport, I: Transport> {
     /// Until this loop time a fall is not a fault: the world was just reset and the latest
     /// IMU sample may still be from before.
     fall_grace_until_s: f64,
+    /// The previous tick's loop time (the gap to it may have tripped the bus watchdog).
+    prev_tick_t_s: Option<f64>,
 }
+
+/// Ticks between two reads of the servos' Bus Watchdog when no gap in the loop called for one
+/// (a trip for another reason is found within a second at 100 Hz).
+const WATCHDOG_CHECK_EVERY_TICKS: u64 = 100;
 
 impl<S: Transport, I: Transport> ControlLoop<S, I> {
     /// A loop over brought-up devices, starting in the rest pose (torque on).
@@ -461,6 +467,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             rest_rad: rest,
             warnings: Vec::new(),
             tick_no: 0,
+            prev_tick_t_s: None,
             imu_samples: 0,
             last_imu_t_s: 0.0,
             lengths_moving: false,
@@ -1156,6 +1163,49 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         Ok(())
     }
 
+    /// Finds servos whose Bus Watchdog tripped (they stopped and ignore goals: a walk would go
+    /// on only on paper). A trip is a communication fault — the walk ends, torque-on modes hold
+    /// — and the watchdog is re-armed at once, holding where the servos stopped.
+    fn check_bus_watchdog(&mut self, gap_s: f64) {
+        let tripped = match startup::tripped_bus_watchdogs(&mut self.tick.bus, &self.ids) {
+            Ok(t) if t.is_empty() => return,
+            Ok(t) => t,
+            Err(e) => {
+                tracing::debug!(error = %e, "bus watchdog read failed");
+                return;
+            }
+        };
+        let ms = self.config.servo_settings.bus_watchdog_ms;
+        let rearmed = startup::rearm_bus_watchdog(&mut self.tick.bus, &self.ids, ms);
+        let names: Vec<String> = tripped
+            .iter()
+            .map(|id| match self.ids.iter().position(|x| x == id) {
+                Some(i) => format!("{id} ({})", Joint::ALL[i]),
+                None => id.to_string(),
+            })
+            .collect();
+        let detail = format!(
+            "bus watchdog ({ms} ms) tripped on servo {}: they stopped and ignored goals (the \
+             loop's last gap between ticks was {:.0} ms); {}",
+            names.join(", "),
+            gap_s * 1000.0,
+            match &rearmed {
+                Ok(()) => "re-armed".to_string(),
+                Err(e) => format!("re-arming failed: {e}"),
+            }
+        );
+        let held = self.mode.torque_on();
+        self.fault(FaultKind::Communication, detail);
+        if held {
+            // The servos stopped where they were: hold there (the last goal may be far ahead).
+            for i in 0..JOINT_COUNT {
+                if self.sensed.servos[i].answered {
+                    self.hold_rad[i] = self.sensed.record.joint_position_rad[i];
+                }
+            }
+        }
+    }
+
     fn fault(&mut self, kind: FaultKind, detail: String) {
         let eval_fault = self.eval_fault(kind, &detail);
         let invalidated = self
@@ -1338,6 +1388,15 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             }
         }
         self.findings = findings;
+        // 4b. The bus watchdog: after a gap long enough to have tripped it, and now and then.
+        let gap_s = self.prev_tick_t_s.map_or(0.0, |p| t_s - p);
+        self.prev_tick_t_s = Some(t_s);
+        let watchdog_s = f64::from(self.config.servo_settings.bus_watchdog_ms) / 1000.0;
+        if watchdog_s > 0.0
+            && (gap_s >= 0.5 * watchdog_s || self.tick_no % WATCHDOG_CHECK_EVERY_TICKS == 0)
+        {
+            self.check_bus_watchdog(gap_s);
+        }
         // A cool-down (the operator's, or an overheating's) ends when every servo is cool; an
         // overheating fault also clears while e-stopped, so torque may go on again.
         let cooling = matches!(self.mode, Mode::CoolingDown);

@@ -425,6 +425,47 @@ pub fn arm_bus_watchdog<S: Transport>(
     bus.sync_write_field(&mx::BUS_WATCHDOG, &values)
 }
 
+/// Bus Watchdog reads above this (255, i.e. −1) once it has tripped.
+const WATCHDOG_MAX_RAW: i64 = 127;
+
+/// The servos whose Bus Watchdog has tripped: the host was silent for longer than the watchdog,
+/// so they stopped where they were (Goal Position := Present Position) and refuse goal writes
+/// until the watchdog is cleared ([`rearm_bus_watchdog`]). One Sync Read of one byte; a servo
+/// that does not answer is not listed (the comm-failure rule deals with it).
+///
+/// # Errors
+/// The bus as a whole.
+pub fn tripped_bus_watchdogs<S: Transport>(
+    bus: &mut DynamixelBus<S>,
+    ids: &[u8; JOINT_COUNT],
+) -> Result<Vec<u8>, BusError> {
+    let reply = bus.sync_read(
+        mx::BUS_WATCHDOG.address,
+        u16::from(mx::BUS_WATCHDOG.size),
+        ids,
+    )?;
+    Ok(ids
+        .iter()
+        .copied()
+        .filter(
+            |&id| matches!(reply.field(id, &mx::BUS_WATCHDOG), Some(Ok(v)) if v > WATCHDOG_MAX_RAW),
+        )
+        .collect())
+}
+
+/// Clears a tripped Bus Watchdog (only writing 0 does) and arms it again, one Sync Write each.
+///
+/// # Errors
+/// The bus.
+pub fn rearm_bus_watchdog<S: Transport>(
+    bus: &mut DynamixelBus<S>,
+    ids: &[u8; JOINT_COUNT],
+    watchdog_ms: u32,
+) -> Result<(), BusError> {
+    arm_bus_watchdog(bus, ids, 0)?;
+    arm_bus_watchdog(bus, ids, watchdog_ms)
+}
+
 /// Moves the servos to `pose_rad` at the slow Profile Velocity already set and waits (ticking
 /// `wait` between reads) until every joint is within `tolerance_rad` or `timeout` passed.
 /// Returns whether the pose was reached.
