@@ -1,7 +1,8 @@
 //! The real `dyret daemon --sim` as a process: start-up to the rest pose, 1,000 malformed socket
 //! requests, a walk, the e-stop from the socket and by SIGUSR1, a second daemon refused, SIGTERM
-//! (gait stopped, rest pose, torque off, socket removed, exit 0), sd_notify READY/WATCHDOG, and a
-//! missing servo refusing start-up — all through the binary and its socket.
+//! (gait stopped, rest pose, torque off, socket removed, exit 0), SIGTERM during start-up (cut
+//! short, torque off, exit 0), sd_notify READY/WATCHDOG, and a missing servo refusing start-up —
+//! all through the binary and its socket.
 
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::net::{UnixDatagram, UnixStream};
@@ -446,6 +447,32 @@ fn the_real_daemon_process_end_to_end() {
     assert!(got.iter().any(|m| m == "STOPPING=1"), "{got:?}");
     let pings = got.iter().filter(|m| *m == "WATCHDOG=1").count();
     eprintln!("notifications: READY=1, {pings} × WATCHDOG=1, STOPPING=1");
+}
+
+#[test]
+fn sigterm_during_start_up_ends_it_at_once_with_torque_off_and_exit_0() {
+    let mut d = Proc::spawn(&[], None);
+    // Signal handlers are in place once "start-up" is logged; homing and the slow move to the
+    // rest pose take seconds of simulated time after it.
+    let end = Instant::now() + Duration::from_secs(30);
+    while !d.stderr().contains("start-up") {
+        assert!(Instant::now() < end, "no start-up line:\n{}", d.stderr());
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    let sent = Instant::now();
+    d.signal("TERM");
+    let status = d.wait_exit(Duration::from_secs(10));
+    let took = sent.elapsed();
+    let log = d.stderr();
+    assert!(status.success(), "{status}:\n{log}");
+    assert!(
+        log.contains("start-up interrupted by SIGTERM/SIGINT; torque off"),
+        "not interrupted during start-up:\n{log}"
+    );
+    assert!(!log.contains("ready"), "start-up finished first:\n{log}");
+    assert!(took < Duration::from_secs(3), "took {took:?}:\n{log}");
+    assert!(!d.socket.exists());
 }
 
 #[test]

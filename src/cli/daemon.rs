@@ -11,6 +11,8 @@ use dyret::config::{DaemonConfig, DEFAULT_CONFIG_PATH};
 use dyret::daemon::api::Service;
 use dyret::daemon::control_loop::SimSpeed;
 use dyret::daemon::notify::Notifier;
+use dyret::daemon::run::{DaemonError, Signals};
+use dyret::daemon::startup::StartupError;
 use dyret::daemon::{socket, Daemon};
 use dyret::robot::Calibration;
 
@@ -82,9 +84,13 @@ pub fn run(args: &DaemonArgs) -> anyhow::Result<()> {
         backend = if args.sim { "sim" } else { "hardware" },
         "start-up"
     );
-    let daemon = if args.sim {
+    let signals = Signals {
+        estop,
+        terminate: terminate.clone(),
+    };
+    let started = if args.sim {
         let silent = args.sim_silent_servo.clone();
-        Daemon::start_sim_with(config, calibration, args.sim_speed, estop, move |robot| {
+        Daemon::start_sim_with(config, calibration, args.sim_speed, signals, move |robot| {
             for id in silent {
                 robot
                     .inject(dyret_sim::Fault::Silence { id, silent: true })
@@ -93,9 +99,16 @@ pub fn run(args: &DaemonArgs) -> anyhow::Result<()> {
             Ok(())
         })
     } else {
-        Daemon::start_hardware(config, calibration, estop)
-    }
-    .context("refusing to start")?;
+        Daemon::start_hardware(config, calibration, signals)
+    };
+    let daemon = match started {
+        Err(DaemonError::Startup(StartupError::Interrupted)) => {
+            // Asked to stop (systemctl stop): not a failure.
+            tracing::info!("start-up interrupted by SIGTERM/SIGINT; torque off; stopped");
+            return Ok(());
+        }
+        other => other.context("refusing to start")?,
+    };
     let service: Arc<dyn Service> = daemon.service();
     let server = socket::spawn_server(&socket_path, service)?;
     tracing::info!(socket = %socket_path.display(), "ready");

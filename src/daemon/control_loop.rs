@@ -294,6 +294,9 @@ pub struct Shared {
     pub estop: AtomicBool,
     /// E-stop from SIGUSR1 (registered with signal-hook).
     pub estop_signal: Arc<AtomicBool>,
+    /// SIGTERM/SIGINT: watched during start-up, which it cuts short (torque off); after it the
+    /// command line's main loop sees the flag and shuts the daemon down.
+    pub terminate_signal: Arc<AtomicBool>,
     /// The tick at which the socket e-stop was requested.
     pub estop_requested_tick: AtomicU64,
     /// E-stops carried out so far.

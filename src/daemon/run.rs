@@ -43,6 +43,26 @@ pub enum DaemonError {
     Thread,
 }
 
+/// The process's signal flags (registered with signal-hook by `dyret daemon`; any flags in
+/// tests). An `Arc<AtomicBool>` converts to the e-stop flag alone.
+#[derive(Debug, Clone, Default)]
+pub struct Signals {
+    /// SIGUSR1: e-stop, from the moment torque goes on.
+    pub estop: Arc<AtomicBool>,
+    /// SIGTERM/SIGINT: stop; during start-up it ends start-up with torque off
+    /// ([`StartupError::Interrupted`]).
+    pub terminate: Arc<AtomicBool>,
+}
+
+impl From<Arc<AtomicBool>> for Signals {
+    fn from(estop: Arc<AtomicBool>) -> Self {
+        Self {
+            estop,
+            terminate: Arc::default(),
+        }
+    }
+}
+
 /// The running daemon.
 pub struct Daemon {
     service: Arc<DaemonService>,
@@ -90,6 +110,7 @@ fn options_of(config: &DaemonConfig) -> StartupOptions {
         attempts: config.retry.startup_attempts.max(1),
         homing_timeout_s: 120.0,
         estop: None,
+        terminate: None,
     }
 }
 
@@ -159,6 +180,7 @@ fn start_and_run<S: Transport, I: Transport>(
     let mut options = options_of(&config);
     // SIGUSR1 works from the moment torque goes on (the socket is not up yet).
     options.estop = Some(shared.estop_signal.clone());
+    options.terminate = Some(shared.terminate_signal.clone());
     let devices = match startup::bring_up(bus, open_imu, &calibration, &options, wait) {
         Ok(d) => d,
         Err(e) => {
@@ -170,6 +192,7 @@ fn start_and_run<S: Transport, I: Transport>(
     let port = tick.bus.transport().name().to_owned();
     let ids = tick.servo_ids();
     let estop = shared.estop_signal.clone();
+    let terminate = shared.terminate_signal.clone();
     let reached = if devices.estopped {
         Ok(false)
     } else {
@@ -179,9 +202,18 @@ fn start_and_run<S: Transport, I: Transport>(
             0.05,
             Duration::from_secs(10),
             wait,
-            &|| estop.load(std::sync::atomic::Ordering::SeqCst),
+            &|| {
+                estop.load(std::sync::atomic::Ordering::SeqCst)
+                    || terminate.load(std::sync::atomic::Ordering::SeqCst)
+            },
         )
     };
+    if terminate.load(std::sync::atomic::Ordering::SeqCst) && !devices.estopped {
+        tracing::warn!("SIGTERM/SIGINT during start-up: torque off");
+        let _ = startup::torque(&mut tick.bus, &ids, false);
+        let _ = ready.send(Err(StartupError::Interrupted));
+        return;
+    }
     if estop.load(std::sync::atomic::Ordering::SeqCst) {
         // Torque off now; the loop latches the e-stop at its first tick (the flag stays set).
         tracing::warn!("e-stop during start-up: torque off");
@@ -238,12 +270,13 @@ struct Parts {
     service: Arc<DaemonService>,
 }
 
-fn parts(backend: &str, config: &DaemonConfig, estop_signal: Arc<AtomicBool>) -> Parts {
+fn parts(backend: &str, config: &DaemonConfig, signals: Signals) -> Parts {
     let shared = Arc::new(Shared {
         status: Mutex::new(initial_status(backend, config.control.loop_rate_hz)),
         tick: AtomicU64::new(0),
         estop: AtomicBool::new(false),
-        estop_signal,
+        estop_signal: signals.estop,
+        terminate_signal: signals.terminate,
         estop_requested_tick: AtomicU64::new(0),
         estops_done: AtomicU64::new(0),
         estop_effective_tick: AtomicU64::new(0),
@@ -264,8 +297,8 @@ fn parts(backend: &str, config: &DaemonConfig, estop_signal: Arc<AtomicBool>) ->
 }
 
 impl Daemon {
-    /// Starts on the simulated DyRET (physics world) at `speed`; `estop_signal` is the SIGUSR1
-    /// flag (any flag in tests).
+    /// Starts on the simulated DyRET (physics world) at `speed`; `signals` are the process's
+    /// flags (an `Arc<AtomicBool>` is the SIGUSR1 e-stop flag alone).
     ///
     /// # Errors
     /// A start-up failure.
@@ -273,9 +306,9 @@ impl Daemon {
         config: DaemonConfig,
         calibration: Calibration,
         speed: SimSpeed,
-        estop_signal: Arc<AtomicBool>,
+        signals: impl Into<Signals>,
     ) -> Result<Self, DaemonError> {
-        Self::start_sim_with(config, calibration, speed, estop_signal, |_| Ok(()))
+        Self::start_sim_with(config, calibration, speed, signals, |_| Ok(()))
     }
 
     /// As [`start_sim`](Self::start_sim), with `prepare` run on the simulated robot before
@@ -287,7 +320,7 @@ impl Daemon {
         config: DaemonConfig,
         calibration: Calibration,
         speed: SimSpeed,
-        estop_signal: Arc<AtomicBool>,
+        signals: impl Into<Signals>,
         prepare: impl FnOnce(&SimRobot) -> Result<(), String>,
     ) -> Result<Self, DaemonError> {
         let plant = PhysicsPlant::dyret(WorldConfig::default())
@@ -295,7 +328,7 @@ impl Daemon {
         let (robot, mti) =
             SimRobot::dyret_with_mti(plant, SimConfig::default(), MtiConfig::default());
         prepare(&robot).map_err(DaemonError::Sim)?;
-        let p = parts("sim", &config, estop_signal);
+        let p = parts("sim", &config, signals.into());
         let (ready_tx, ready) = sync_channel(1);
         let r = robot.clone();
         let Parts {
@@ -362,7 +395,7 @@ impl Daemon {
     pub fn start_hardware(
         config: DaemonConfig,
         calibration: Calibration,
-        estop_signal: Arc<AtomicBool>,
+        signals: impl Into<Signals>,
     ) -> Result<Self, DaemonError> {
         let servo_port = config.servo_bus.port.display().to_string();
         let servo = SerialTransport::open(&servo_port, config.servo_bus.baud)
@@ -374,7 +407,7 @@ impl Daemon {
         };
         let imu = SerialTransport::open(&imu_path, imu_baud)
             .map_err(|e| DaemonError::Port(format!("IMU {imu_path}: {e}")))?;
-        let p = parts("hardware", &config, estop_signal);
+        let p = parts("hardware", &config, signals.into());
         let (ready_tx, ready) = sync_channel(1);
         let Parts {
             shared,

@@ -57,6 +57,9 @@ pub struct StartupOptions {
     /// torque goes off by broadcast at once and start-up ends early with
     /// [`Devices::estopped`] (the flag stays set for the control loop to latch).
     pub estop: Option<Arc<AtomicBool>>,
+    /// The stop request (SIGTERM/SIGINT) checked at the same waits: when set, start-up turns
+    /// torque off and ends with [`StartupError::Interrupted`].
+    pub terminate: Option<Arc<AtomicBool>>,
 }
 
 impl Default for StartupOptions {
@@ -70,6 +73,7 @@ impl Default for StartupOptions {
             attempts: 3,
             homing_timeout_s: 60.0,
             estop: None,
+            terminate: None,
         }
     }
 }
@@ -115,6 +119,9 @@ pub enum StartupError {
         /// What went wrong.
         problem: String,
     },
+    /// SIGTERM/SIGINT arrived during start-up: torque is off, nothing else was done.
+    #[error("interrupted by SIGTERM/SIGINT; torque off")]
+    Interrupted,
 }
 
 /// The model the calibration expects at `joint`.
@@ -157,6 +164,13 @@ impl StartupOptions {
     /// Whether an e-stop has been requested.
     pub fn estop_requested(&self) -> bool {
         self.estop
+            .as_ref()
+            .is_some_and(|f| f.load(Ordering::SeqCst))
+    }
+
+    /// Whether a stop (SIGTERM/SIGINT) has been requested.
+    pub fn terminate_requested(&self) -> bool {
+        self.terminate
             .as_ref()
             .is_some_and(|f| f.load(Ordering::SeqCst))
     }
@@ -353,6 +367,11 @@ fn home<S: Transport, I: Transport>(
                 tracing::warn!("e-stop during homing: torque off");
                 let _ = broadcast_torque_off(bus);
                 return Ok(true);
+            }
+            if options.terminate_requested() {
+                // `bring_up` turns torque off on this error.
+                tracing::warn!("SIGTERM/SIGINT during homing");
+                return Err(StartupError::Interrupted);
             }
             let status = board
                 .read_status(bus)
