@@ -40,7 +40,6 @@ use super::api::{
     ApiError, ErrorKind, Event, FaultKind, ImuStatus, RobotState, ServoStatus, StatusReport,
     WalkStatus,
 };
-use dyret_firmware_protocol::control_table::mx;
 
 use super::safety::{Finding, Safety};
 use super::startup;
@@ -579,24 +578,18 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
     /// Configures every servo again after a reboot (as start-up does), torque on.
     fn reconfigure_servos(&mut self) -> Result<(), EvalFault> {
         let s = self.config.servo_settings.clone();
-        let comm = |id: u8, e: crate::dynamixel::BusError| EvalFault::CommFailure {
-            detail: format!("configuring servo {id} after the reboot: {e}"),
-        };
         for (i, &id) in self.ids.iter().enumerate() {
-            let kind = Joint::ALL[i].kind;
-            let bus = &mut self.tick.bus;
-            bus.set_return_delay(id, Duration::from_micros(u64::from(s.return_delay_us)))
-                .map_err(|e| comm(id, e))?;
-            bus.set_status_return_level(id, s.status_return_level)
-                .map_err(|e| comm(id, e))?;
-            for (field, value) in [
-                (&mx::POSITION_P_GAIN, s.position_p_gain.get(kind)),
-                (&mx::POSITION_I_GAIN, s.position_i_gain.get(kind)),
-                (&mx::POSITION_D_GAIN, s.position_d_gain.get(kind)),
-            ] {
-                bus.write_field(id, field, i64::from(value))
-                    .map_err(|e| comm(id, e))?;
-            }
+            startup::configure_servo(
+                &mut self.tick.bus,
+                id,
+                Joint::ALL[i],
+                Some(Duration::from_micros(u64::from(s.return_delay_us))),
+                s.status_return_level,
+                Some(&s),
+            )
+            .map_err(|(step, e)| EvalFault::CommFailure {
+                detail: format!("configuring servo {id} after the reboot: {step}: {e}"),
+            })?;
         }
         startup::set_profile_velocity(
             &mut self.tick.bus,
@@ -1137,21 +1130,16 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             };
             tracing::warn!(id, joint = %joint, "rebooting after a hardware alert");
             self.tick.bus.reboot(id).map_err(|e| what("reboot", e))?;
-            self.tick
-                .bus
-                .set_status_return_level(id, s.status_return_level)
-                .map_err(|e| what("setting Status Return Level", e))?;
-            let kind = joint.kind;
-            for (field, value) in [
-                (&mx::POSITION_P_GAIN, s.position_p_gain.get(kind)),
-                (&mx::POSITION_I_GAIN, s.position_i_gain.get(kind)),
-                (&mx::POSITION_D_GAIN, s.position_d_gain.get(kind)),
-            ] {
-                self.tick
-                    .bus
-                    .write_field(id, field, i64::from(value))
-                    .map_err(|e| what(field.name, e))?;
-            }
+            // Return Delay Time is in EEPROM: the reboot kept it.
+            startup::configure_servo(
+                &mut self.tick.bus,
+                id,
+                joint,
+                None,
+                s.status_return_level,
+                Some(&s),
+            )
+            .map_err(|(step, e)| what(step, e))?;
         }
         self.profile(true);
         startup::arm_bus_watchdog(&mut self.tick.bus, &self.ids, s.bus_watchdog_ms)

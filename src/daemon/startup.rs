@@ -176,6 +176,40 @@ impl StartupOptions {
     }
 }
 
+/// The per-servo settings start-up and every re-configuration apply: Return Delay Time (EEPROM:
+/// kept over a reboot, so only where asked), Status Return Level and, with `gains`, the position
+/// PID gains of the joint's kind (RAM: lost on a reboot).
+///
+/// # Errors
+/// The step that failed (its control-table name) and the bus error.
+pub fn configure_servo<S: Transport>(
+    bus: &mut DynamixelBus<S>,
+    id: u8,
+    joint: Joint,
+    return_delay: Option<Duration>,
+    status_return_level: u8,
+    gains: Option<&ServoSettings>,
+) -> Result<(), (&'static str, BusError)> {
+    if let Some(d) = return_delay {
+        bus.set_return_delay(id, d)
+            .map_err(|e| ("setting Return Delay Time", e))?;
+    }
+    bus.set_status_return_level(id, status_return_level)
+        .map_err(|e| ("setting Status Return Level", e))?;
+    if let Some(s) = gains {
+        let kind = joint.kind;
+        for (field, value) in [
+            (&mx::POSITION_P_GAIN, s.position_p_gain.get(kind)),
+            (&mx::POSITION_I_GAIN, s.position_i_gain.get(kind)),
+            (&mx::POSITION_D_GAIN, s.position_d_gain.get(kind)),
+        ] {
+            bus.write_field(id, field, i64::from(value))
+                .map_err(|e| (field.name, e))?;
+        }
+    }
+    Ok(())
+}
+
 /// Broadcast Torque Enable 0 (the e-stop; it also clears the board's Channel Enable[0]).
 ///
 /// # Errors
@@ -275,20 +309,16 @@ pub fn bring_up<S: Transport, I: Transport, E: std::fmt::Display>(
             firmware = info.firmware_version,
             "servo found"
         );
-        bus.set_return_delay(id, options.return_delay)
-            .map_err(|e| servo_err(problem_of(&e, "setting Return Delay Time")))?;
-        bus.set_status_return_level(id, options.status_return_level)
-            .map_err(|e| servo_err(problem_of(&e, "setting Status Return Level")))?;
+        configure_servo(
+            &mut bus,
+            id,
+            joint,
+            Some(options.return_delay),
+            options.status_return_level,
+            options.servo_settings.as_ref(),
+        )
+        .map_err(|(step, e)| servo_err(problem_of(&e, step)))?;
         if let Some(s) = &options.servo_settings {
-            let kind = joint.kind;
-            for (field, value) in [
-                (&mx::POSITION_P_GAIN, s.position_p_gain.get(kind)),
-                (&mx::POSITION_I_GAIN, s.position_i_gain.get(kind)),
-                (&mx::POSITION_D_GAIN, s.position_d_gain.get(kind)),
-            ] {
-                bus.write_field(id, field, i64::from(value))
-                    .map_err(|e| servo_err(problem_of(&e, field.name)))?;
-            }
             bus.write_field(
                 id,
                 &mx::PROFILE_VELOCITY,
