@@ -335,6 +335,17 @@ mod tests {
         panic!("no prompt appeared");
     }
 
+    /// An operator, and a thread playing the supervisor's side: `side` asks its prompts.
+    fn supervised<T: Send + 'static>(
+        side: impl FnOnce(&mut SocketOperator, &Context) -> T + Send + 'static,
+    ) -> (SocketOperator, std::thread::JoinHandle<T>) {
+        let (tx, _rx) = broadcast::channel(8);
+        let op = SocketOperator::new(tx);
+        let mut supervisor_side = op.clone();
+        let t = std::thread::spawn(move || side(&mut supervisor_side, &ctx()));
+        (op, t)
+    }
+
     #[test]
     fn answer_without_prompt_is_not_found() {
         let (tx, _rx) = broadcast::channel(8);
@@ -346,16 +357,7 @@ mod tests {
 
     #[test]
     fn a_late_answer_to_an_answered_prompt_does_not_answer_the_next() {
-        let (tx, _rx) = broadcast::channel(8);
-        let op = SocketOperator::new(tx);
-        let mut supervisor_side = op.clone();
-        let t = std::thread::spawn(move || {
-            let c = ctx();
-            [
-                supervisor_side.await_reset(&c),
-                supervisor_side.await_reset(&c),
-            ]
-        });
+        let (op, t) = supervised(|s, c| [s.await_reset(c), s.await_reset(c)]);
         let first = wait_pending(&op);
         op.answer(A::Continue, None, Some(first.seq)).unwrap();
         let second = loop {
@@ -419,16 +421,7 @@ mod tests {
 
     #[test]
     fn distance_prompt_needs_a_distance() {
-        let (tx, _rx) = broadcast::channel(8);
-        let op = SocketOperator::new(tx);
-        let mut supervisor_side = op.clone();
-        let t = std::thread::spawn(move || {
-            let c = ctx();
-            (
-                supervisor_side.distance_walked_m(&c),
-                supervisor_side.distance_walked_m(&c),
-            )
-        });
+        let (op, t) = supervised(|s, c| (s.distance_walked_m(c), s.distance_walked_m(c)));
         let p = wait_pending(&op);
         assert!(p.wants_distance);
         assert_eq!(
@@ -453,10 +446,7 @@ mod tests {
 
     #[test]
     fn paused_prompt_offers_resume() {
-        let (tx, _rx) = broadcast::channel(8);
-        let op = SocketOperator::new(tx);
-        let mut supervisor_side = op.clone();
-        let t = std::thread::spawn(move || supervisor_side.paused(&ctx()));
+        let (op, t) = supervised(|s, c| s.paused(c));
         let p = wait_pending(&op);
         assert_eq!(p.kind, PromptKind::Paused);
         assert_eq!(
@@ -469,17 +459,7 @@ mod tests {
 
     #[test]
     fn cancel_aborts_the_wait_and_later_prompts() {
-        let (tx, _rx) = broadcast::channel(8);
-        let op = SocketOperator::new(tx);
-        let mut supervisor_side = op.clone();
-        let t = std::thread::spawn(move || {
-            let c = ctx();
-            (
-                supervisor_side.await_reset(&c),
-                supervisor_side.paused(&c),
-                supervisor_side.distance_walked_m(&c),
-            )
-        });
+        let (op, t) = supervised(|s, c| (s.await_reset(c), s.paused(c), s.distance_walked_m(c)));
         wait_pending(&op);
         op.cancel();
         assert_eq!(t.join().unwrap(), (A::Abort, A::Abort, None));
