@@ -246,15 +246,6 @@ impl SimEvaluator {
         })?;
         Ok(Gait::new(&g, self.complexity, LegExtensions::default()))
     }
-
-    fn phenotype(gait: &Gait) -> serde_json::Value {
-        let p = gait.params();
-        let mut map = serde_json::Map::new();
-        for v in p.gait.iter().chain(p.morphology.iter().flatten()) {
-            map.insert(v.spec.name.to_string(), serde_json::json!(v.value));
-        }
-        serde_json::Value::Object(map)
-    }
 }
 
 impl Evaluator for SimEvaluator {
@@ -362,7 +353,7 @@ impl Evaluator for SimEvaluator {
         Ok(EvaluationOutcome {
             samples,
             fell,
-            phenotype: Self::phenotype(&gait),
+            phenotype: gait.params().phenotype_json(),
         })
     }
 }

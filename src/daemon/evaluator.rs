@@ -128,15 +128,6 @@ impl DaemonEvaluator {
         self.send(make(done))?;
         self.wait(&rx, JOB_TIMEOUT)
     }
-
-    fn phenotype(gait: &Gait) -> serde_json::Value {
-        let p = gait.params();
-        let mut map = serde_json::Map::new();
-        for v in p.gait.iter().chain(p.morphology.iter().flatten()) {
-            map.insert(v.spec.name.to_string(), serde_json::json!(v.value));
-        }
-        serde_json::Value::Object(map)
-    }
 }
 
 impl Evaluator for DaemonEvaluator {
@@ -166,7 +157,7 @@ impl Evaluator for DaemonEvaluator {
     ) -> Result<EvaluationOutcome, EvalFault> {
         self.check_stopping()?;
         let gait = self.gait_of(genotype)?;
-        let phenotype = Self::phenotype(&gait);
+        let phenotype = gait.params().phenotype_json();
         let (done, rx) = sync_channel(1);
         self.send(Command::RunEvaluation {
             gait: Box::new(gait),

@@ -326,6 +326,16 @@ impl GaitParams {
         }
     }
 
+    /// Every parameter by name with its decoded value (gait genes, then morphology): the
+    /// phenotype an evaluation journals.
+    pub fn phenotype_json(&self) -> serde_json::Value {
+        let mut map = serde_json::Map::new();
+        for v in self.gait.iter().chain(self.morphology.iter().flatten()) {
+            map.insert(v.spec.name.to_string(), serde_json::json!(v.value));
+        }
+        serde_json::Value::Object(map)
+    }
+
     /// Value of gait gene `index` (see [`gene`]); out-of-range indices give 0.
     pub fn value(&self, index: usize) -> f64 {
         self.gait.get(index).map_or(0.0, |p| p.value)
