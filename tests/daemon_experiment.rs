@@ -36,12 +36,16 @@ fn one_at_a_time() -> MutexGuard<'static, ()> {
 }
 
 fn start(state_dir: &Path) -> Daemon {
+    start_at(state_dir, SimSpeed::Max)
+}
+
+fn start_at(state_dir: &Path, speed: SimSpeed) -> Daemon {
     let mut config = DaemonConfig::default();
     config.paths.state_dir = state_dir.to_path_buf();
     Daemon::start_sim(
         config,
         Calibration::nominal(),
-        SimSpeed::Max,
+        speed,
         Arc::new(AtomicBool::new(false)),
     )
     .expect("start-up")
@@ -302,7 +306,10 @@ fn each_injected_fault_is_retried_or_scored_per_the_policy_and_nothing_is_lost()
     let t0 = Instant::now();
     let dir = tempfile::tempdir().unwrap();
     let state_dir = dir.path().join("state");
-    let d = start(&state_dir);
+    // Paced, not flat out: each fault is injected from this thread 0.3 s into a 3 s walk, and at
+    // the fastest speed a descheduled test thread could miss the rest of the walk (the IMU
+    // stall then landed after it, about 1 run in 6).
+    let d = start_at(&state_dir, SimSpeed::Times(4.0));
     let mut events = d.service().subscribe();
     let config = experiment("faults", 8, 4, 3.0);
     let view = start_experiment(&d, &config);
