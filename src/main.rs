@@ -1,4 +1,6 @@
 //! The `dyret` command line: one subcommand per job, each defined in its own module under `cli/`.
+use std::process::ExitCode;
+
 use clap::{Parser, Subcommand};
 
 mod cli;
@@ -29,12 +31,14 @@ enum Command {
     /// Find every device on a Dynamixel bus: ID, model, firmware and present state.
     Scan(cli::scan::ScanArgs),
     /// Run the simulated robot in real time on pseudo-terminals (`--pty`), or benchmark it (`bench`).
+    #[cfg(feature = "sim")]
     #[command(long_about = cli::sim::LONG_ABOUT)]
     Sim(cli::sim::SimArgs),
     /// Run (or resume) an experiment: NSGA-II over gaits, on the simulated robot with `--sim`.
     Evolve(cli::evolve::EvolveArgs),
     /// Run (or resume) the paper's simulation study: complexities × budgets × runs, one
     /// experiment directory each (see docs/grid.md).
+    #[cfg(feature = "sim")]
     Grid(cli::grid::GridArgs),
     /// Write SVG plots, an HTML page and CSVs for an experiment or a grid directory.
     Report(cli::report::ReportArgs),
@@ -63,11 +67,34 @@ enum Command {
     FakeExperiment(cli::fake_experiment::FakeExperimentArgs),
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> ExitCode {
     let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("{}", cli::error_report::render(&error));
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// What this binary was built from and for (`dyret version`).
+fn version_text() -> String {
+    format!(
+        "dyret {}\ncommit:   {}\ntarget:   {}\nprofile:  {}\nfeatures: {}\nrustc:    {}",
+        env!("CARGO_PKG_VERSION"),
+        env!("DYRET_GIT_COMMIT"),
+        env!("DYRET_TARGET"),
+        env!("DYRET_PROFILE"),
+        env!("DYRET_FEATURES"),
+        env!("DYRET_RUSTC_VERSION"),
+    )
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Version => {
-            println!("dyret {}", env!("CARGO_PKG_VERSION"));
+            println!("{}", version_text());
             Ok(())
         }
         Command::Daemon(args) => cli::daemon::run(&args),
@@ -76,8 +103,10 @@ fn main() -> anyhow::Result<()> {
         Command::Calibrate(args) => cli::calibrate::run(&args),
         Command::Gait(args) => cli::gait::run(args),
         Command::Scan(args) => cli::scan::run(&args),
+        #[cfg(feature = "sim")]
         Command::Sim(args) => cli::sim::run(&args),
         Command::Evolve(args) => cli::evolve::run(&args),
+        #[cfg(feature = "sim")]
         Command::Grid(args) => cli::grid::run(&args),
         Command::Report(args) => cli::report::run(&args),
         Command::Experiments(args) => cli::evolve::run_list(&args),

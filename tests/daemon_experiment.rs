@@ -1,4 +1,4 @@
-//! Experiments run by the daemon on the simulated robot (issue #8): the supervisor with the
+//! Experiments run by the daemon on the simulated robot: the supervisor with the
 //! `DaemonEvaluator` (evaluations through the control loop) and the `SocketOperator` (prompts
 //! answered over the socket or through `Service::handle`), at the fastest simulated speed.
 //!
@@ -232,7 +232,7 @@ fn a_whole_experiment_of_64_evaluations_runs_through_the_daemon_and_the_socket()
     assert_eq!(printed.evaluations, 64);
     assert!(printed.hypervolume > 0.0, "{printed:?}");
     // The files.
-    let exp_dir = state_dir.join("robot-c0.2-e64-s1-t2");
+    let exp_dir = state_dir.join("sim-daemon-c0.2-e64-s1-t2");
     assert_eq!(view.dir, exp_dir);
     let s = summary(&exp_dir);
     assert_eq!(s.evaluations, 64);
@@ -277,7 +277,7 @@ fn a_whole_experiment_of_64_evaluations_runs_through_the_daemon_and_the_socket()
     assert_eq!(experiments[0].evaluations, 64);
     let Response::Experiment(shown) = c
         .request(Request::Experiment {
-            id: "robot-c0.2-e64-s1-t2".into(),
+            id: "sim-daemon-c0.2-e64-s1-t2".into(),
         })
         .unwrap()
     else {

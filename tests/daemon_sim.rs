@@ -433,3 +433,64 @@ fn the_calibration_reader_works_on_the_simulated_bus() {
     let p = reader.read_positions(&ids).unwrap();
     assert!(p.iter().all(Option::is_some), "{p:?}");
 }
+
+#[test]
+fn preparing_leg_lengths_with_a_silent_board_ends_in_a_fault_not_a_hang() {
+    use dyret::daemon::control_loop::{length_change_deadline_s, Command};
+    use dyret::gait::{Complexity, Gait, Genotype, LegExtensions};
+    use dyret::supervisor::EvalFault;
+    let d = start();
+    wait_state(&d, RobotState::Resting, Duration::from_secs(5));
+    let genotype = Genotype::from_slice(&[0.5; 16]).unwrap();
+    let gait = Gait::new(
+        &genotype,
+        Complexity::new(0.0).unwrap(),
+        LegExtensions::default(),
+    );
+    let lengths = [1.0; 8];
+    // Once the loop has read the present lengths (polled, bounded).
+    let end = Instant::now() + Duration::from_secs(10);
+    let present = loop {
+        if let Some(mm) = status(&d).actuator_lengths_mm {
+            break mm;
+        }
+        assert!(Instant::now() < end, "no actuator lengths in the status");
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let deadline_s = length_change_deadline_s(Some(&present), &lengths);
+    assert!((10.0..13.0).contains(&deadline_s), "{deadline_s}");
+    let (done, result) = std::sync::mpsc::sync_channel(1);
+    d.service()
+        .command(Command::PrepareEvaluation {
+            gait: Box::new(gait),
+            // 1 mm from the homed lengths: about a second at 1 mm/s, a deadline of 11.5 s.
+            lengths_mm: Some(lengths),
+            done,
+        })
+        .expect("prepare");
+    // The lengths are commanded; from now on the board says nothing.
+    d.sim_robot()
+        .unwrap()
+        .inject(Fault::Silence {
+            id: 20,
+            silent: true,
+        })
+        .unwrap();
+    let t0 = status(&d).uptime_s;
+    // Simulated time runs flat out: the deadline (loop time) comes in seconds of wall time.
+    let got = result
+        .recv_timeout(Duration::from_secs(120))
+        .expect("the preparation ends");
+    let waited = status(&d).uptime_s - t0;
+    match got {
+        Err(EvalFault::CommFailure { detail }) => {
+            assert!(detail.contains("no length reading"), "{detail}")
+        }
+        other => panic!("expected a communication fault, got {other:?}"),
+    }
+    assert!(
+        waited >= deadline_s - 0.5,
+        "gave up after {waited} s of loop time (deadline {deadline_s} s)"
+    );
+    d.shutdown();
+}

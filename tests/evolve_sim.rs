@@ -37,6 +37,20 @@ fn count_events(out: &Path, event: &str) -> usize {
     journal.lines().filter(|l| l.contains(&tag)).count()
 }
 
+/// `evolve` in `out`, running until its journal holds `results` results (polled, bounded).
+fn started_until(out: &Path, results: usize, stderr: Stdio) -> std::process::Child {
+    let child = evolve(out)
+        .stdout(Stdio::null())
+        .stderr(stderr)
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while count_events(out, "evaluation_result") < results && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child
+}
+
 fn summary(out: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(out.join(ID).join("summary.json")).expect("summary.json");
     serde_json::from_str(&text).expect("summary.json is JSON")
@@ -87,7 +101,7 @@ fn a_small_experiment_completes_and_a_rerun_resumes() {
         .unwrap();
     assert!(String::from_utf8_lossy(&listed.stdout).contains(ID));
     let shown = Command::new(BIN)
-        .args(["experiment", "show", ID, "--dir"])
+        .args(["experiment", "show", ID, "--json", "--dir"])
         .arg(out)
         .output()
         .unwrap();
@@ -102,19 +116,19 @@ fn a_killed_run_resumes_to_the_same_result() {
 
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path();
-    let mut child = evolve(out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while count_events(out, "evaluation_result") < 5 && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    let mut child = started_until(out, 5, Stdio::null());
     let _ = child.kill();
     let _ = child.wait();
     let kept = count_events(out, "evaluation_result");
     assert!(kept >= 5, "only {kept} evaluations before the kill");
+    // Nothing runs it now: listed as interrupted, not running.
+    let listed = Command::new(BIN)
+        .args(["experiments", "--state-dir"])
+        .arg(out)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&listed.stdout);
+    assert!(text.contains(ID) && text.contains("interrupted"), "{text}");
 
     assert!(evolve(out).output().unwrap().status.success());
     assert_eq!(count_events(out, "evaluation_result"), 16, "none repeated");
@@ -142,7 +156,59 @@ fn without_sim_a_missing_daemon_is_named() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("/nonexistent/dyret.sock") && err.contains("is the daemon running?"),
+        err.contains("/nonexistent/dyret.sock") && err.contains("no socket there"),
         "{err}"
     );
+    assert!(err.contains("add --sim"), "{err}");
+    // The socket named once, with its own hint; the OS error not repeated as a cause.
+    assert_eq!(err.matches("/nonexistent/dyret.sock").count(), 1, "{err}");
+    assert_eq!(err.matches("No such file or directory").count(), 0, "{err}");
+}
+
+#[test]
+fn ctrl_c_stops_at_the_next_evaluation_says_so_and_resumes_to_the_same_result() {
+    let reference = tempfile::tempdir().unwrap();
+    assert!(evolve(reference.path()).output().unwrap().status.success());
+
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path();
+    let child = started_until(out, 3, Stdio::piped());
+    let sent = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+    let done = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&done.stderr);
+    assert!(!done.status.success(), "{err}");
+    assert!(
+        err.contains("interrupted: experiment small stopped at")
+            && err.contains("run the same command to resume it"),
+        "{err}"
+    );
+    // The journal ended cleanly: an abort, so the listing says so.
+    let journal = std::fs::read_to_string(out.join(ID).join("journal.jsonl")).unwrap();
+    let aborts = journal
+        .lines()
+        .filter(|l| l.contains("\"event\":\"action\"") && l.contains("\"abort\""))
+        .count();
+    assert_eq!(aborts, 1, "one abort journaled");
+    let listed = Command::new(BIN)
+        .args(["experiments", "--state-dir"])
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&listed.stdout).contains("aborted"));
+
+    let rerun = evolve(out).output().unwrap();
+    assert!(rerun.status.success());
+    assert_eq!(count_events(out, "evaluation_result"), 16, "none repeated");
+    let (a, b) = (summary(out), summary(reference.path()));
+    assert_eq!(a["hypervolume"], b["hypervolume"]);
+    assert_eq!(a["pareto_front"], b["pareto_front"]);
+    // A finished experiment run again says so instead of "0 evaluations in 0.0 s".
+    let again = evolve(out).output().unwrap();
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(err.contains("finished earlier"), "{err}");
+    assert!(!err.contains("0 evaluations in"), "{err}");
 }

@@ -234,7 +234,7 @@ impl Transport for SimLink {
             if let Some(every) = self.corrupt_every {
                 for b in &mut buf[..n] {
                     self.received += 1;
-                    if self.received % every == 0 {
+                    if self.received.is_multiple_of(every) {
                         *b ^= 1;
                     }
                 }

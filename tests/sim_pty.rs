@@ -162,3 +162,44 @@ fn the_physics_world_behind_the_pty_answers_the_same_bus() {
     assert!(moved >= 6, "only {moved} joints away from the centre");
     assert_eq!(bus.ping(20).unwrap().model(), DeviceModel::ActuatorBoard);
 }
+
+#[test]
+fn a_late_reader_of_the_imu_gets_no_backlog() {
+    use std::io::Read as _;
+    use std::os::unix::fs::OpenOptionsExt as _;
+    let (_sim, _servo, imu_path) = start_sim();
+    // Nobody reads the IMU line for a while: that is the situation under test, so this one wait
+    // is on the wall clock (the pty simulator follows it). Before, the pty buffered all of it.
+    std::thread::sleep(Duration::from_millis(800));
+    let mut port = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(0o4000 | 0o400) // O_NONBLOCK | O_NOCTTY
+        .open(&imu_path)
+        .expect("open the IMU pty");
+    // Raw mode, as `stty raw` or any serial library sets it.
+    let status = Command::new("stty")
+        .args(["-F", &imu_path, "raw"])
+        .status()
+        .expect("stty runs");
+    assert!(status.success());
+    // What is there at once, and over the next 200 ms (polled, bounded).
+    let mut got = Vec::new();
+    let start = std::time::Instant::now();
+    let mut buf = [0u8; 4096];
+    while start.elapsed() < Duration::from_millis(200) {
+        match port.read(&mut buf) {
+            Ok(n) => got.extend_from_slice(&buf[..n]),
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            Err(e) => panic!("reading the IMU pty: {e}"),
+        }
+    }
+    let frames = got.windows(2).filter(|w| w == &[0xFA, 0xFF]).count();
+    // 100 Hz for 0.2 s is about 20 frames; 0.8 s of backlog would add about 80 more.
+    assert!(
+        (5..=40).contains(&frames),
+        "{frames} frame starts in 0.2 s after opening ({} bytes)",
+        got.len()
+    );
+}

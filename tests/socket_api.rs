@@ -697,7 +697,7 @@ fn client_errors_name_the_socket() {
     let e = Client::connect(&path).unwrap_err();
     let text = e.to_string();
     assert!(text.contains("nobody.sock"), "{text}");
-    assert!(text.contains("is the daemon running?"), "{text}");
+    assert!(text.contains("no daemon runs with this socket"), "{text}");
     let s = server();
     let mut c = Client::connect(&s.path).unwrap();
     match c.request(Request::Walk {
@@ -773,8 +773,13 @@ fn cli_status_and_estop_talk_to_the_socket() {
         "--socket",
         sock,
     ]);
+    // Refused before it reaches the daemon, in the option's own words.
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("duration_s 0 is not in (0, 600]"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--seconds") && err.contains("more than 0 and at most 600 s, got 0"),
+        "{err}"
+    );
     let out = dyret(&["rest", "--socket", sock]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("not in the fake"));
@@ -784,7 +789,13 @@ fn cli_status_and_estop_talk_to_the_socket() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("missing.sock") && err.contains("is the daemon running"),
+        err.contains("missing.sock") && err.contains("no daemon runs with this socket"),
+        "{err}"
+    );
+    // Not under /run/dyret: no systemctl hint, but how to start one by hand.
+    assert!(!err.contains("systemctl"), "{err}");
+    assert!(
+        err.contains("dyret daemon --sim --socket` and this path"),
         "{err}"
     );
 }
@@ -820,11 +831,13 @@ fn cli_events_prints_json_lines() {
     }
     let out = child.wait_with_output().unwrap();
     assert!(out.status.success());
-    let got: Vec<Event> = String::from_utf8(out.stdout)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    let mut lines = stdout.lines();
+    // First the state the daemon is in now, then the events as they come.
+    let current: serde_json::Value = serde_json::from_str(lines.next().unwrap()).unwrap();
+    assert_eq!(current["event"], "current", "{current}");
+    assert!(current["state"].is_string(), "{current}");
+    let got: Vec<Event> = lines.map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(got, events);
 }
 
@@ -873,7 +886,7 @@ fn cli_evolve_walks_the_operator_through_the_prompts() {
         "{stdout}"
     );
     assert!(stdout.contains("final hypervolume: 0.5000"), "{stdout}");
-    assert!(stdout.contains("Pareto front (1 members)"), "{stdout}");
+    assert!(stdout.contains("Pareto front (1 member)"), "{stdout}");
 }
 
 /// A daemon that runs real experiments (the supervisor on the fake ZDT robot) with a
@@ -1128,7 +1141,8 @@ fn cli_evolve_runs_a_real_experiment_and_prints_its_summary() {
     assert!(out.status.success(), "stdout:\n{stdout}\nstderr:\n{stderr}");
     // Read from the experiment's summary.json, printed as `--sim` prints it.
     assert!(
-        stdout.contains("experiment robot-c0-e8-s3-p4: 8 evaluations, 2 generations"),
+        // The fake daemon reports the simulated backend.
+        stdout.contains("experiment sim-daemon-c0-e8-s3-p4: 8 evaluations, 2 generations"),
         "{stdout}"
     );
     assert!(stdout.contains("final hypervolume: "), "{stdout}");

@@ -66,7 +66,7 @@ fn noisy_stream() -> (Vec<u8>, usize) {
         x ^= x << 13;
         x ^= x >> 17;
         x ^= x << 5;
-        if x % 100 == 0 {
+        if x.is_multiple_of(100) {
             *b ^= (x >> 8) as u8 | 1;
         }
     }

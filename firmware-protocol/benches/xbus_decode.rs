@@ -48,11 +48,11 @@ fn streams() -> (Vec<u8>, Vec<u8>) {
         let f = frame(i);
         clean.extend_from_slice(&f);
         let mut g = f.clone();
-        if rng.next() % 20 == 0 {
+        if rng.next().is_multiple_of(20) {
             let at = (rng.next() % 73) as usize;
             g[at] ^= 0x10;
         }
-        if rng.next() % 10 == 0 {
+        if rng.next().is_multiple_of(10) {
             for _ in 0..rng.next() % 40 {
                 noisy.push(rng.next() as u8);
             }

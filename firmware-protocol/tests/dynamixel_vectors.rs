@@ -1,4 +1,5 @@
-//! Every byte vector of `../shared/reference/dynamixel.md`, in both directions.
+//! Dynamixel Protocol 2.0 byte vectors from the ROBOTIS e-manual (and worked from its CRC and
+//! stuffing rules), in both directions.
 
 use dyret_firmware_protocol::control_table::mx;
 use dyret_firmware_protocol::dynamixel::*;

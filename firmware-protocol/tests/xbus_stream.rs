@@ -74,7 +74,7 @@ fn valid_frame_at(bytes: &[u8], i: usize, max_payload: usize) -> Option<usize> {
         return None;
     }
     let sum: u32 = b[1..total].iter().map(|&x| u32::from(x)).sum();
-    (sum % 256 == 0).then_some(total)
+    sum.is_multiple_of(256).then_some(total)
 }
 
 fn frame_bytes(mid: u8, payload: &[u8]) -> Vec<u8> {

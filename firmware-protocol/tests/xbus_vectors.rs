@@ -1,4 +1,5 @@
-//! Every byte vector of `reference/xbus.md`, in both directions.
+//! Xbus byte vectors from Xsens' low-level protocol documentation (see `XBUS.md`), in both
+//! directions.
 
 use dyret_firmware_protocol::xbus::frame::MAX_STANDARD_PAYLOAD_LEN;
 use dyret_firmware_protocol::xbus::*;

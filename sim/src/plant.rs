@@ -127,7 +127,7 @@ pub const MX106_MAX_SPEED_RAD_S: f64 = 55.0 * std::f64::consts::TAU / 60.0;
 
 /// Whether joint `joint` (0..12) is a coxa joint (MX-64) rather than femur/tibia (MX-106).
 pub fn is_coxa(joint: usize) -> bool {
-    joint % 3 == 0
+    joint.is_multiple_of(3)
 }
 
 /// Linear actuator travel speed, mm/s (brushed DC motor on a threaded rod).
@@ -144,7 +144,7 @@ pub const TIBIA_TRAVEL_MM: f64 = 95.0;
 
 /// The travel of actuator `channel`: even channels are femurs, odd ones tibias.
 pub fn actuator_travel_mm(channel: usize) -> f64 {
-    if channel % 2 == 0 {
+    if channel.is_multiple_of(2) {
         FEMUR_TRAVEL_MM
     } else {
         TIBIA_TRAVEL_MM

@@ -36,6 +36,11 @@ fn ping_reports_model_and_firmware_of_every_device() {
     );
     // Nobody at ID 30.
     assert!(h.request(&pkt(|b| dxl::encode_ping(b, 30))).is_empty());
+    // The Firmware Version register says what Ping says.
+    for id in [0u8, 4] {
+        let r = &h.read(id, mx::FIRMWARE_VERSION.address, 1)[0];
+        assert_eq!((r.error, r.params.as_slice()), (0, &[45u8][..]), "ID {id}");
+    }
 }
 
 #[test]

@@ -40,7 +40,20 @@ pub fn run(args: &ConfigArgs) -> anyhow::Result<()> {
             let calibration_file = calibration
                 .clone()
                 .unwrap_or_else(|| config.paths.calibration_file.clone());
-            let calibration = Calibration::load(&calibration_file)?;
+            let calibration = match Calibration::load(&calibration_file) {
+                Ok(c) => c,
+                // On a development machine the robot's calibration is not installed: say how
+                // to check against the repository's.
+                Err(e) if !calibration_file.exists() && calibration.is_none() => {
+                    return Err(anyhow::Error::new(e).context(format!(
+                        "{} names the calibration file {}, which does not exist here; to check \
+                         against the repository's, add `--calibration calibration/dyret.json`",
+                        file.display(),
+                        calibration_file.display()
+                    )))
+                }
+                Err(e) => return Err(e.into()),
+            };
             calibration
                 .check_servo_ids(&config.servo_bus.servo_ids)
                 .map_err(|problems| CalibrationError::Invalid {

@@ -17,7 +17,7 @@ use dyret::daemon::operator::action_name;
 pub struct SocketArg {
     /// The daemon's control socket (default: the configuration's default,
     /// /run/dyret/dyret.sock).
-    #[arg(long, value_name = "PATH")]
+    #[arg(long, value_name = "SOCKET", env = "DYRET_SOCKET")]
     pub socket: Option<PathBuf>,
 }
 
@@ -74,14 +74,14 @@ pub struct TorqueArgs {
 /// Arguments of `dyret walk`.
 #[derive(clap::Args, Debug)]
 pub struct WalkArgs {
-    /// Gait complexity, 0–1.
-    #[arg(long)]
+    /// Gait complexity: a fraction in [0, 1], i.e. 0–100 %.
+    #[arg(long, value_parser = super::values::complexity)]
     complexity: f64,
     /// Genes, comma-separated (16, or 18 with morphology genes); default: the paper's gait.
     #[arg(long, value_delimiter = ',', num_args = 1..)]
     genotype: Option<Vec<f64>>,
-    /// How long to walk, s (at most 600).
-    #[arg(long)]
+    /// How long to walk, s (more than 0, at most 600).
+    #[arg(long, value_parser = walk_seconds)]
     seconds: f64,
     #[command(flatten)]
     socket: SocketArg,
@@ -95,6 +95,23 @@ pub struct EventsArgs {
     /// Stop after this many events (default: run until interrupted or the daemon goes away).
     #[arg(long)]
     count: Option<u64>,
+}
+
+/// The longest walk the daemon accepts, s.
+const MAX_WALK_S: f64 = 600.0;
+
+fn walk_seconds(s: &str) -> Result<f64, String> {
+    let value: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("not a number of seconds: {s:?}"))?;
+    if value > 0.0 && value <= MAX_WALK_S {
+        Ok(value)
+    } else {
+        Err(format!(
+            "a walk lasts more than 0 and at most {MAX_WALK_S} s, got {value}"
+        ))
+    }
 }
 
 fn send(socket: &SocketArg, request: Request) -> anyhow::Result<Response> {
@@ -171,11 +188,27 @@ pub fn run_walk(args: &WalkArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs `dyret events`: one JSON line per event on stdout.
+/// Runs `dyret events`: one JSON line per event on stdout, the first (`"event": "current"`) the
+/// state the daemon is in now, so a quiet daemon still says where it stands.
 pub fn run_events(args: &EventsArgs) -> anyhow::Result<()> {
     let mut client = args.socket.connect()?;
     client.request(Request::Subscribe)?;
     let stdout = std::io::stdout();
+    if let Response::Status(report) = client.request(Request::Status)? {
+        let current = serde_json::json!({
+            "event": "current",
+            "state": report.state,
+            "reason": report.reason,
+            "estopped": report.estopped,
+            "experiment": report.experiment.as_ref().map(|e| &e.id),
+            "prompt": report.prompt,
+            "warnings": report.warnings,
+        });
+        let mut out = stdout.lock();
+        writeln!(out, "{current}")
+            .and_then(|()| out.flush())
+            .context("writing to stdout")?;
+    }
     let mut seen = 0;
     while args.count.is_none_or(|c| seen < c) {
         match client.next_event(Duration::from_secs(3600)) {

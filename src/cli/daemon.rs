@@ -27,10 +27,10 @@ pub struct DaemonArgs {
     #[arg(long)]
     pub sim: bool,
     /// The control socket (overrides paths.socket).
-    #[arg(long)]
+    #[arg(long, value_name = "SOCKET", env = "DYRET_SOCKET")]
     pub socket: Option<PathBuf>,
-    /// The state directory (overrides paths.state_dir).
-    #[arg(long)]
+    /// The state directory holding the experiments (overrides paths.state_dir).
+    #[arg(long, value_name = "DIR")]
     pub state_dir: Option<PathBuf>,
     /// Simulated time per wall time: 1 (real time), a larger number, or `max`.
     #[arg(long, default_value = "1")]
@@ -38,6 +38,42 @@ pub struct DaemonArgs {
     /// Tests only: servo IDs that are silent on the simulated bus from the start.
     #[arg(long, value_name = "ID", hide = true, requires = "sim")]
     pub sim_silent_servo: Vec<u8>,
+}
+
+/// Starts on the simulated robot, with the servos `--sim-silent-servo` silent from the start.
+#[cfg(feature = "sim")]
+fn start_sim(
+    args: &DaemonArgs,
+    config: DaemonConfig,
+    calibration: Calibration,
+    signals: Signals,
+) -> anyhow::Result<Result<Daemon, DaemonError>> {
+    let silent = args.sim_silent_servo.clone();
+    Ok(Daemon::start_sim_with(
+        config,
+        calibration,
+        args.sim_speed,
+        signals,
+        move |robot| {
+            for id in silent {
+                robot
+                    .inject(dyret_sim::Fault::Silence { id, silent: true })
+                    .map_err(|e| format!("--sim-silent-servo {id}: {e}"))?;
+            }
+            Ok(())
+        },
+    ))
+}
+
+/// A robot build has no simulated robot.
+#[cfg(not(feature = "sim"))]
+fn start_sim(
+    _: &DaemonArgs,
+    _: DaemonConfig,
+    _: Calibration,
+    _: Signals,
+) -> anyhow::Result<Result<Daemon, DaemonError>> {
+    anyhow::bail!(super::NO_SIM)
 }
 
 /// Runs the daemon until SIGTERM/SIGINT.
@@ -89,15 +125,7 @@ pub fn run(args: &DaemonArgs) -> anyhow::Result<()> {
         terminate: terminate.clone(),
     };
     let started = if args.sim {
-        let silent = args.sim_silent_servo.clone();
-        Daemon::start_sim_with(config, calibration, args.sim_speed, signals, move |robot| {
-            for id in silent {
-                robot
-                    .inject(dyret_sim::Fault::Silence { id, silent: true })
-                    .map_err(|e| format!("--sim-silent-servo {id}: {e}"))?;
-            }
-            Ok(())
-        })
+        start_sim(args, config, calibration, signals)?
     } else {
         Daemon::start_hardware(config, calibration, signals)
     };

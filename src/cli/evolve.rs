@@ -1,13 +1,12 @@
 //! `dyret evolve`, `dyret experiments`, `dyret experiment show`: run (or resume) an experiment,
 //! list experiments, show one.
 //!
-//! With `--sim` the experiment runs in this process on the simulated robot with the physics world
-//! ([`ParallelSimEvaluator`]: a fresh `SimEvaluator` per evaluation, `--threads` of them at once),
-//! as fast as the CPU allows, resets confirmed automatically. The journal is written with
-//! [`Durability::ProcessCrash`] (an fsync per line would cost more than an evaluation); a killed
-//! run resumes all the same when the command is run again with the same arguments.
+//! With `--sim` the experiment runs in this process on the simulated robot (`evolve_sim`; not in
+//! a robot build). The journal is written with `Durability::ProcessCrash` (an fsync per line
+//! would cost more than an evaluation); a killed run resumes all the same when the command is
+//! run again with the same arguments; Ctrl-C stops it cleanly at the next evaluation.
 //!
-//! With `--socket PATH` (the default without `--sim`) the experiment is submitted to the daemon,
+//! With `--socket SOCKET` (the default without `--sim`) the experiment is submitted to the daemon,
 //! which runs it on its robot; this command subscribes to the daemon's events, walks the operator
 //! through every prompt (reset the robot, keep or retry a result, enter the distance walked…)
 //! with a progress bar, and prints the same result as `--sim` when the experiment ends. Stopping
@@ -19,22 +18,21 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context as _};
 use dyret::config::DaemonConfig;
-use dyret::control::parallel_evaluator::ParallelSimEvaluator;
-use dyret::control::sim_evaluator::SimEvaluatorConfig;
 use dyret::daemon::api::{ErrorKind, Event, Prompt, PromptKind, Request, Response};
 use dyret::daemon::client::{Client, ClientError};
 use dyret::evolution::PAPER_REFERENCE;
 use dyret::supervisor::{
-    list_experiments, show_experiment, AutomaticOperator, Context, Durability, ExperimentConfig,
-    ExperimentView, Operator, OperatorAction, PositionSource, RunEnd, Summary, SummaryMember,
-    Supervisor, Verdict,
+    list_experiments, show_experiment, ExperimentConfig, ExperimentView, OperatorAction,
+    PositionSource, Status, Summary, SummaryMember,
 };
+
+use super::values::plural;
 
 /// Arguments of `dyret evolve`.
 #[derive(clap::Args, Debug)]
 pub struct EvolveArgs {
-    /// Gait complexity in [0, 1] (paper §3.2).
-    #[arg(long)]
+    /// Gait complexity: a fraction in [0, 1], i.e. 0–100 % (paper §3.2).
+    #[arg(long, value_parser = super::values::complexity)]
     pub complexity: f64,
     /// Evaluation budget (a multiple of the population).
     #[arg(long)]
@@ -48,8 +46,14 @@ pub struct EvolveArgs {
     /// Evolve the femur and tibia lengths too.
     #[arg(long)]
     pub morphology: bool,
-    /// State directory holding the experiment directories.
-    #[arg(long, default_value = "experiments")]
+    /// State directory holding the experiment directories (with --sim; the daemon keeps its
+    /// own, `paths.state_dir`).
+    #[arg(
+        long = "state-dir",
+        visible_alias = "out",
+        value_name = "DIR",
+        default_value = "experiments"
+    )]
     pub out: PathBuf,
     /// Experiment id (default: from the settings, e.g. `sim-c0.2-e64-s1`; the same arguments
     /// resume the same experiment).
@@ -59,8 +63,8 @@ pub struct EvolveArgs {
     #[arg(long)]
     pub sim: bool,
     /// Submit the experiment to the daemon at this control socket (the default without --sim:
-    /// /run/dyret/dyret.sock) and walk the operator through its prompts.
-    #[arg(long, conflicts_with = "sim", value_name = "PATH")]
+    /// /run/dyret/dyret.sock) and walk the operator through its prompts. Ignored with --sim.
+    #[arg(long, value_name = "SOCKET", env = "DYRET_SOCKET")]
     pub socket: Option<PathBuf>,
     /// Where the distance walked comes from (with the daemon; --sim always uses the simulator's
     /// ground truth).
@@ -93,8 +97,16 @@ pub enum PositionArg {
 #[derive(clap::Args, Debug)]
 pub struct ExperimentsArgs {
     /// State directory holding the experiment directories.
-    #[arg(long, default_value = "experiments")]
+    #[arg(
+        long = "state-dir",
+        visible_alias = "dir",
+        value_name = "DIR",
+        default_value = "experiments"
+    )]
     pub dir: PathBuf,
+    /// One JSON object per experiment, one per line.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Arguments of `dyret experiment`.
@@ -106,13 +118,21 @@ pub struct ExperimentArgs {
 
 #[derive(clap::Subcommand, Debug)]
 enum ExperimentCommand {
-    /// Show one experiment (its id under --dir, or a directory path) as JSON.
+    /// Show one experiment (its id under --state-dir, or a directory path).
     Show {
         /// Experiment id or directory.
         experiment: String,
         /// State directory holding the experiment directories.
-        #[arg(long, default_value = "experiments")]
+        #[arg(
+            long = "state-dir",
+            visible_alias = "dir",
+            value_name = "DIR",
+            default_value = "experiments"
+        )]
         dir: PathBuf,
+        /// Print the whole view (configuration, front, counters) as JSON.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -133,58 +153,8 @@ fn default_id(args: &EvolveArgs, prefix: &str) -> String {
     id
 }
 
-/// Confirms every reset at once, retries faults, and prints a line per generation on stderr.
-struct Progress {
-    inner: AutomaticOperator,
-    started: Instant,
-    generation: Option<u64>,
-    population: u64,
-    last_speed: f64,
-    best_speed: f64,
-    falls: u64,
-}
-
-impl Operator for Progress {
-    fn await_reset(&mut self, ctx: &Context) -> OperatorAction {
-        if self.generation != Some(ctx.generation) {
-            if self.generation.is_some() {
-                self.report(ctx.evaluations, ctx.budget);
-            }
-            self.generation = Some(ctx.generation);
-        }
-        self.inner.await_reset(ctx)
-    }
-
-    fn after_evaluation(&mut self, ctx: &Context, verdict: Verdict<'_>) -> OperatorAction {
-        if let Verdict::Evaluated(record) = verdict {
-            self.last_speed = record.fitness.speed_m_per_min;
-            self.best_speed = self.best_speed.max(record.fitness.speed_m_per_min);
-            self.falls += u64::from(record.raw.fell);
-            let done = ctx.evaluations + 1;
-            if done == ctx.budget || (self.population > 0 && done % self.population == 0) {
-                self.report(done, ctx.budget);
-                self.generation = Some(ctx.generation + 1);
-            }
-        }
-        self.inner.after_evaluation(ctx, verdict)
-    }
-}
-
-impl Progress {
-    fn report(&self, evaluations: u64, budget: u64) {
-        let elapsed = self.started.elapsed().as_secs_f64();
-        eprintln!(
-            "generation {:>3}: {evaluations:>5}/{budget} evaluations, best speed {:6.2} m/min, \
-             {} falls, {elapsed:6.1} s",
-            self.generation.unwrap_or(0),
-            self.best_speed,
-            self.falls,
-        );
-    }
-}
-
 /// The experiment the flags describe.
-fn build_config(
+pub(super) fn build_config(
     args: &EvolveArgs,
     prefix: &str,
     description: &str,
@@ -204,65 +174,19 @@ pub fn run(args: &EvolveArgs) -> anyhow::Result<()> {
     if !args.sim {
         return run_socket(args);
     }
-    let config = build_config(args, "sim", "dyret evolve --sim")?;
-    let id = config.id.clone();
-    let population = config.population_size()? as u64;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    let mut supervisor = Supervisor::open_or_create(&args.out, config)
-        .with_context(|| format!("opening experiment {id} in {}", args.out.display()))?;
-    supervisor.set_durability(Durability::ProcessCrash);
-    let view = supervisor.view();
-    eprintln!(
-        "experiment {id} in {}: complexity {}, population {population}, {}/{} evaluations done",
-        supervisor.dir().display(),
-        args.complexity,
-        view.evaluations,
-        view.budget
-    );
-    let started = Instant::now();
-    let mut robot = ParallelSimEvaluator::new(
-        SimEvaluatorConfig::new(args.complexity, args.morphology),
-        args.threads,
-    )
-    .context("bringing up the simulated robot")?;
-    let mut operator = Progress {
-        inner: AutomaticOperator {
-            on_fault: OperatorAction::Retry,
-        },
-        started,
-        generation: None,
-        population,
-        last_speed: 0.0,
-        best_speed: 0.0,
-        falls: 0,
-    };
-    let before = view.evaluations;
-    let summary = match supervisor.run(&mut robot, &mut operator)? {
-        RunEnd::Finished(summary) => summary,
-        RunEnd::Aborted => bail!("the experiment was aborted"),
-    };
-    let elapsed = started.elapsed().as_secs_f64();
-    let done = summary.evaluations.saturating_sub(before);
-    let summary_path = supervisor.dir().join("summary.json");
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
-    } else {
-        print_summary(&summary, &summary_path);
-    }
-    eprintln!(
-        "{done} evaluations in {elapsed:.1} s ({:.2} evaluations/s, {} threads)",
-        if elapsed > 0.0 {
-            done as f64 / elapsed
-        } else {
-            0.0
-        },
-        if args.morphology { 1 } else { robot.threads() },
-    );
-    Ok(())
+    run_sim(args)
 }
 
-fn print_summary(summary: &Summary, path: &Path) {
+/// A robot build has no simulated robot.
+#[cfg(not(feature = "sim"))]
+fn run_sim(_: &EvolveArgs) -> anyhow::Result<()> {
+    bail!(super::NO_SIM)
+}
+
+#[cfg(feature = "sim")]
+use super::evolve_sim::run_sim;
+
+pub(super) fn print_summary(summary: &Summary, path: &Path) {
     print_result(
         &ResultLine {
             id: &summary.id,
@@ -290,36 +214,66 @@ struct ResultLine<'a> {
 
 fn print_result(r: &ResultLine<'_>, pareto_front: &[SummaryMember], path: &Path) {
     println!(
-        "experiment {}: {} evaluations, {} generations ({} attempts, {} faults)",
-        r.id, r.evaluations, r.generations, r.attempts, r.faults
+        "experiment {}: {}, {} ({}, {})",
+        r.id,
+        plural(r.evaluations, "evaluation"),
+        plural(r.generations, "generation"),
+        plural(r.attempts, "attempt"),
+        plural(r.faults, "fault")
     );
+    print!("final ");
+    print_front(r.hypervolume, r.reference, pareto_front);
+    println!("summary: {}", path.display());
+}
+
+/// The hypervolume line and the Pareto front, fastest first.
+fn print_front(hypervolume: f64, reference: [f64; 2], pareto_front: &[SummaryMember]) {
     println!(
-        "final hypervolume: {:.4} (reference: speed {} m/min, stability {})",
-        r.hypervolume, r.reference[0], r.reference[1]
+        "hypervolume: {hypervolume:.4} (reference: speed {} m/min, stability {})",
+        reference[0], reference[1]
     );
     let mut front: Vec<&SummaryMember> = pareto_front.iter().collect();
     front.sort_by(|a, b| b.speed_m_per_min.total_cmp(&a.speed_m_per_min));
-    println!("Pareto front ({} members):", front.len());
+    println!("Pareto front ({}):", plural(front.len() as u64, "member"));
     println!("  {:>12}  {:>10}", "speed m/min", "stability");
     for m in front {
         println!("  {:>12.3}  {:>10.4}", m.speed_m_per_min, m.stability);
     }
-    println!("summary: {}", path.display());
 }
 
 /// Runs `dyret experiments`.
 pub fn run_list(args: &ExperimentsArgs) -> anyhow::Result<()> {
+    if !args.dir.is_dir() {
+        bail!(
+            "{}: no such state directory (experiments are kept under `--state-dir`, default \
+             `experiments`; the daemon's is /var/lib/dyret)",
+            args.dir.display()
+        );
+    }
     let listings = list_experiments(&args.dir)
         .with_context(|| format!("listing experiments in {}", args.dir.display()))?;
+    if args.json {
+        for l in &listings {
+            let line = match &l.view {
+                Ok(v) => serde_json::to_string(v)?,
+                Err(e) => serde_json::to_string(&serde_json::json!({
+                    "dir": l.dir,
+                    "error": e.to_string(),
+                }))?,
+            };
+            println!("{line}");
+        }
+        return Ok(());
+    }
     if listings.is_empty() {
         println!("no experiments in {}", args.dir.display());
     }
     for l in listings {
         match l.view {
             Ok(v) => println!(
-                "{:<32} {:<9} {:>5}/{:<5} evaluations  hypervolume {:.4}  {}",
+                "{:<32} {:<11} {:>5}/{:<5} evaluations  hypervolume {:.4}  {}",
                 v.id,
-                format!("{:?}", v.status).to_lowercase(),
+                status_name(v.status),
                 v.evaluations,
                 v.budget,
                 v.hypervolume,
@@ -331,22 +285,86 @@ pub fn run_list(args: &ExperimentsArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The status as the listing and `experiment show` print it.
+fn status_name(status: Status) -> String {
+    status_name_of(&status)
+}
+
 /// Runs `dyret experiment …`.
 pub fn run_experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
     match &args.command {
-        ExperimentCommand::Show { experiment, dir } => {
+        ExperimentCommand::Show {
+            experiment,
+            dir,
+            json,
+        } => {
             let as_path = Path::new(experiment);
             let path = if as_path.join("config.json").exists() {
                 as_path.to_path_buf()
             } else {
                 dir.join(experiment)
             };
+            if !path.join("config.json").exists() {
+                bail!(
+                    "no experiment {experiment:?}: neither a directory holding config.json nor \
+                     an id under {} (list them with `dyret experiments --state-dir {}`)",
+                    dir.display(),
+                    dir.display()
+                );
+            }
             let view: ExperimentView = show_experiment(&path)
                 .with_context(|| format!("reading experiment {}", path.display()))?;
-            println!("{}", serde_json::to_string_pretty(&view)?);
+            if *json {
+                println!("{}", serde_json::to_string_pretty(&view)?);
+            } else {
+                print_view(&view);
+            }
             Ok(())
         }
     }
+}
+
+/// `dyret experiment show` for people: where it stands, its settings, its front so far.
+fn print_view(v: &ExperimentView) {
+    let c = &v.config;
+    println!("experiment {} in {}", v.id, v.dir.display());
+    println!(
+        "status:      {}, {}/{} evaluations, generation {}",
+        status_name(v.status),
+        v.evaluations,
+        v.budget,
+        v.generation
+    );
+    println!(
+        "settings:    complexity {}, population {}, seed {}{}, position source {}",
+        c.complexity,
+        c.population_size()
+            .map_or_else(|e| format!("({e})"), |p| p.to_string()),
+        c.seed,
+        if c.morphology { ", morphology" } else { "" },
+        status_name_of(&c.position_source),
+    );
+    println!(
+        "attempts:    {} ({}, {})",
+        v.attempts,
+        plural(v.faults, "fault"),
+        plural(v.discarded, "discard")
+    );
+    if v.torn_bytes > 0 {
+        println!(
+            "journal:     a torn last line ({} bytes), cut off when it resumes",
+            v.torn_bytes
+        );
+    }
+    print_front(v.hypervolume, PAPER_REFERENCE, &v.pareto_front);
+    println!("(--json for everything)");
+}
+
+fn status_name_of<T: serde::Serialize + std::fmt::Debug>(value: &T) -> String {
+    serde_json::to_value(value)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_owned))
+        .unwrap_or_else(|| format!("{value:?}"))
 }
 
 /// The key that answers `action` at a prompt (Enter: the empty line).
@@ -500,14 +518,28 @@ fn run_socket(args: &EvolveArgs) -> anyhow::Result<()> {
         .socket
         .clone()
         .unwrap_or_else(|| DaemonConfig::default().paths.socket);
-    let mut config = build_config(args, "robot", "dyret evolve --socket")?;
+    // The settings are checked before anything is asked of the daemon.
+    build_config(args, "robot", "dyret evolve --socket")?;
+    let mut client = Client::connect(&socket).map_err(|e| match e {
+        ClientError::Connect { .. } => anyhow::Error::new(e).context(
+            "no daemon to run the experiment on; to evolve on the simulated robot in this \
+             process instead, add --sim",
+        ),
+        e => e.into(),
+    })?;
+    // The default id says which robot: `robot-…` on the hardware, `sim-daemon-…` on a daemon
+    // running the simulated robot (an in-process `--sim` run is `sim-…`).
+    let prefix = match client.request(Request::Status) {
+        Ok(Response::Status(report)) if report.backend == "sim" => "sim-daemon",
+        _ => "robot",
+    };
+    let mut config = build_config(args, prefix, "dyret evolve --socket")?;
     config.position_source = match args.position_source {
         PositionArg::SimGroundTruth => PositionSource::SimGroundTruth,
         PositionArg::Operator => PositionSource::Operator,
         PositionArg::MotionCapture => PositionSource::MotionCapture,
     };
     let id = config.id.clone();
-    let mut client = Client::connect(&socket)?;
     // Subscribe first, so that no prompt of the experiment is missed.
     client.request(Request::Subscribe)?;
     let view = match client.request(Request::ExperimentStart {

@@ -26,8 +26,8 @@ enum GaitCommand {
 
 #[derive(Args, Debug)]
 struct ShowArgs {
-    /// Complexities in [0, 1], comma-separated.
-    #[arg(long, value_delimiter = ',', required = true, num_args = 1..)]
+    /// Complexities, fractions in [0, 1] (0–100 %), comma-separated.
+    #[arg(long, value_delimiter = ',', required = true, num_args = 1.., value_parser = super::values::complexity)]
     complexity: Vec<f64>,
     /// Genes in [0, 1], comma-separated: 16, or 18 with --morphology (default: all 0.5).
     #[arg(long, value_delimiter = ',', conflicts_with = "seed")]

@@ -23,11 +23,13 @@ use dyret::supervisor::{
 };
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
+use super::values::plural;
+
 /// Arguments of `dyret grid`.
 #[derive(clap::Args, Debug)]
 pub struct GridArgs {
-    /// Gait complexities, comma-separated, each in [0, 1].
-    #[arg(long, value_delimiter = ',', required = true)]
+    /// Gait complexities, comma-separated, each a fraction in [0, 1] (0–100 %).
+    #[arg(long, value_delimiter = ',', required = true, value_parser = super::values::complexity)]
     pub complexities: Vec<f64>,
     /// Evaluation budgets, comma-separated (each a multiple of every complexity's population).
     #[arg(long, value_delimiter = ',', required = true)]
@@ -41,8 +43,8 @@ pub struct GridArgs {
     /// Base seed; run `r` uses a seed derived from it and `r` (the same for every cell).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Directory holding the experiment directories.
-    #[arg(long)]
+    /// State directory holding the grid's experiment directories.
+    #[arg(long = "state-dir", visible_alias = "out", value_name = "DIR")]
     pub out: PathBuf,
     /// Evaluation timeout, s (the paper's 10 s; shorter for quick tests).
     #[arg(long, default_value_t = 10.0, hide = true)]
@@ -211,8 +213,10 @@ pub fn run(args: &GridArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("reading {}", dir.display()))?;
             if view.config != config {
                 bail!(
-                    "{}: holds an experiment with a different configuration",
-                    dir.display()
+                    "{}: holds a grid experiment with a different configuration ({}); rerun \
+                     the grid with the options that made it, or give this one another --state-dir",
+                    dir.display(),
+                    view.config.differences(&config).join("; ")
                 );
             }
             done_evals += view.evaluations;
@@ -234,11 +238,11 @@ pub fn run(args: &GridArgs) -> anyhow::Result<()> {
         args.threads
     };
     eprintln!(
-        "grid in {}: {} experiments ({} finished, {} to run), {done_evals}/{total} evaluations done, {threads} threads",
+        "grid in {}: {} ({finished} finished, {} to run), {done_evals}/{total} evaluations done, {}",
         args.out.display(),
-        all.len(),
-        finished,
-        jobs.len()
+        plural(all.len() as u64, "experiment"),
+        jobs.len(),
+        plural(threads as u64, "thread")
     );
     let bar = if args.no_progress {
         ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::hidden())

@@ -5,11 +5,23 @@ pub mod config;
 pub mod control;
 pub mod daemon;
 pub mod decode;
+pub mod error_report;
 pub mod evolve;
+#[cfg(feature = "sim")]
+pub mod evolve_sim;
 pub mod fake_experiment;
 pub mod gait;
+#[cfg(feature = "sim")]
 pub mod grid;
 pub mod report;
 pub mod scan;
+#[cfg(feature = "sim")]
 pub mod sim;
+#[cfg(feature = "sim")]
 pub mod sim_bench;
+pub mod values;
+
+/// What a robot build (`--no-default-features`) says when asked for the simulated robot.
+#[cfg(not(feature = "sim"))]
+pub const NO_SIM: &str = "this dyret was built without the simulated robot (the `sim` feature, on \
+                          by default); use the robot's daemon, or a default build";

@@ -6,13 +6,15 @@ use std::path::PathBuf;
 use anyhow::Context as _;
 use dyret::report::write_report;
 
+use super::values::plural;
+
 /// Arguments of `dyret report`.
 #[derive(clap::Args, Debug)]
 pub struct ReportArgs {
     /// An experiment directory, or a directory of them (a grid).
     pub dir: PathBuf,
-    /// Where to write the report (default: DIR/report).
-    #[arg(long)]
+    /// Where to write the report's files (default: DIR/report).
+    #[arg(long = "report-dir", visible_alias = "out", value_name = "REPORT_DIR")]
     pub out: Option<PathBuf>,
 }
 
@@ -22,11 +24,11 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
     let files = write_report(&args.dir, &out)
         .with_context(|| format!("reporting on {}", args.dir.display()))?;
     println!(
-        "{} experiments ({} finished): {} SVGs, {} CSVs",
-        files.experiments,
+        "{} ({} finished): {}, {}",
+        plural(files.experiments as u64, "experiment"),
         files.finished,
-        files.svgs.len(),
-        files.csvs.len()
+        plural(files.svgs.len() as u64, "SVG"),
+        plural(files.csvs.len() as u64, "CSV")
     );
     println!("{}", files.html.display());
     Ok(())

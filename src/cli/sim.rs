@@ -5,9 +5,16 @@
 //! One thread per pty master reads what the far end sends and hands it to the main loop; the main
 //! loop advances simulated time to the wall clock, feeds those bytes to the robot's ports at their
 //! arrival time, and writes whatever the simulated devices have sent back to the masters.
+//!
+//! A closed port receives nothing, as with a USB serial adapter: while no process has a slave
+//! open, the devices' bytes are dropped, and when one opens it, whatever an earlier reader left
+//! unread is discarded. Otherwise the kernel's pty buffer would hand a late reader seconds of
+//! stale IMU frames (and, once full, a torn one).
 
 use std::io::{ErrorKind, Read, Write};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, RecvTimeoutError};
+use std::sync::Arc;
 use std::thread;
 use std::time::{Duration, Instant};
 
@@ -27,7 +34,9 @@ rapier3d world; or, as `dyret sim bench`, measures how fast the whole simulated 
 With --pty, its servo bus and its IMU line are each put on a pseudo-terminal; one JSON line \
 {\"servo_bus\": \"/dev/pts/N\", \"imu\": \"/dev/pts/M\"} is printed on stdout, then the simulator \
 serves until killed. The paths behave like serial ports: any baud-rate setting is accepted (the \
-simulated bus runs at 1 Mbaud whatever the setting), and they can be closed and reopened.
+simulated bus runs at 1 Mbaud whatever the setting), and they can be closed and reopened. As with \
+a USB adapter, a closed port receives nothing: a reader gets what was sent after it opened the \
+port (its first IMU frame may be cut, as when a real port is opened mid-stream).
 
 The IMU pseudo-terminal carries the emulated MTi-30 at 115200 baud: it sends WakeUp at power-up \
 and, unless a host answers WakeUpAck, streams MTData2 at 100 Hz.";
@@ -94,8 +103,8 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
 
     let mut servo_port = robot.servo_port();
     let mut imu_port = robot.imu_port();
-    let mut servo_out = servo.master;
-    let mut imu_out = imu.master;
+    let mut servo_out = servo;
+    let mut imu_out = imu;
     let origin = Instant::now();
     let wall =
         |origin: Instant| SimTime(u64::try_from(origin.elapsed().as_nanos()).unwrap_or(u64::MAX));
@@ -131,8 +140,14 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     }
 }
 
-/// Moves what the simulated devices sent by now to the pty master; true if anything moved.
-fn forward(port: &mut SimPort, master: &mut TTYPort, buf: &mut [u8]) -> bool {
+/// Moves what the simulated devices sent by now to the pty master (or drops it while no process
+/// has the port open); true if anything moved.
+fn forward(port: &mut SimPort, pty: &mut Pty, buf: &mut [u8]) -> bool {
+    let open = pty.far_end_open.load(Ordering::Relaxed);
+    if open && !pty.was_open {
+        pty.discard_unread();
+    }
+    pty.was_open = open;
     let mut moved = false;
     loop {
         let n = port.read(buf, Duration::ZERO);
@@ -140,8 +155,11 @@ fn forward(port: &mut SimPort, master: &mut TTYPort, buf: &mut [u8]) -> bool {
             return moved;
         }
         moved = true;
-        // Nobody reading the far end fills the pty buffer: drop the bytes as a UART would.
-        if let Err(e) = master.write_all(&buf[..n]) {
+        if !open {
+            continue;
+        }
+        // A reader too slow to keep up fills the pty buffer: drop the bytes as a UART would.
+        if let Err(e) = pty.master.write_all(&buf[..n]) {
             if !matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::WouldBlock) {
                 tracing::debug!(error = %e, "pty write failed; bytes dropped");
             }
@@ -149,12 +167,15 @@ fn forward(port: &mut SimPort, master: &mut TTYPort, buf: &mut [u8]) -> bool {
     }
 }
 
-/// One pseudo-terminal: the master we serve and the slave we keep open.
+/// One pseudo-terminal: the master we serve; the slave is the far end's to open.
 struct Pty {
     master: TTYPort,
-    /// Held open so the master stays valid while the far end closes and reopens the path.
-    _slave: TTYPort,
     path: String,
+    /// Whether some process has the slave open (told by the reader thread: reading the master
+    /// fails with a hang-up while nobody does).
+    far_end_open: Arc<AtomicBool>,
+    /// `far_end_open` as the last [`forward`] saw it.
+    was_open: bool,
 }
 
 impl Pty {
@@ -164,15 +185,35 @@ impl Pty {
         let path = slave
             .name()
             .with_context(|| format!("{what} pseudo-terminal has no path"))?;
+        // The pair opened the slave in raw mode; the settings stay with the pty after it closes.
+        drop(slave);
         // Writes to a pty nobody reads must not stall the simulator.
         master
             .set_timeout(Duration::from_millis(1))
             .context("configuring the pty master")?;
         Ok(Self {
             master,
-            _slave: slave,
             path,
+            far_end_open: Arc::new(AtomicBool::new(false)),
+            was_open: false,
         })
+    }
+
+    /// Throws away what an earlier reader of the slave left unread (a new reader starts fresh).
+    fn discard_unread(&self) {
+        use std::os::unix::fs::OpenOptionsExt as _;
+        let opened = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .custom_flags(
+                rustix::fs::OFlags::NOCTTY.bits() as i32
+                    | rustix::fs::OFlags::NONBLOCK.bits() as i32,
+            )
+            .open(&self.path);
+        // Best effort: if it fails, the reader sees a few stale bytes, no worse.
+        if let Ok(slave) = opened {
+            let _ = rustix::termios::tcflush(&slave, rustix::termios::QueueSelector::IFlush);
+        }
     }
 
     fn spawn_reader(
@@ -184,9 +225,12 @@ impl Pty {
             .master
             .try_clone_native()
             .context("cloning the pty master")?;
+        // Short: a read that times out is also how this thread learns that a far end opened
+        // the slave (until then reads fail at once with a hang-up).
         reader
-            .set_timeout(Duration::from_millis(100))
+            .set_timeout(Duration::from_millis(5))
             .context("configuring the pty master")?;
+        let far_end_open = self.far_end_open.clone();
         thread::Builder::new()
             .name(format!("pty-{kind:?}"))
             .spawn(move || {
@@ -195,6 +239,7 @@ impl Pty {
                     match reader.read(&mut buf) {
                         Ok(0) => thread::sleep(Duration::from_millis(5)),
                         Ok(n) => {
+                            far_end_open.store(true, Ordering::Relaxed);
                             if tx.send((kind, buf[..n].to_vec())).is_err() {
                                 return;
                             }
@@ -205,9 +250,15 @@ impl Pty {
                                 ErrorKind::TimedOut
                                     | ErrorKind::WouldBlock
                                     | ErrorKind::Interrupted
-                            ) => {}
-                        // EIO while no far end has the slave open: wait for one.
-                        Err(_) => thread::sleep(Duration::from_millis(5)),
+                            ) =>
+                        {
+                            far_end_open.store(true, Ordering::Relaxed);
+                        }
+                        // A hang-up (or EIO) while no far end has the slave open: wait for one.
+                        Err(_) => {
+                            far_end_open.store(false, Ordering::Relaxed);
+                            thread::sleep(Duration::from_millis(2));
+                        }
                     }
                 }
             })

@@ -676,7 +676,7 @@ impl DaemonConfig {
 
     fn validate_servo_settings(&self, p: &mut Problems) {
         let s = &self.servo_settings;
-        if s.return_delay_us > 508 || s.return_delay_us % 2 != 0 {
+        if s.return_delay_us > 508 || !s.return_delay_us.is_multiple_of(2) {
             p.add(
                 "servo_settings.return_delay_us",
                 format!(
@@ -730,7 +730,7 @@ impl DaemonConfig {
             );
         }
         let wd = s.bus_watchdog_ms;
-        if !(20..=2540).contains(&wd) || wd % 20 != 0 {
+        if !(20..=2540).contains(&wd) || !wd.is_multiple_of(20) {
             p.add(
                 "servo_settings.bus_watchdog_ms",
                 format!("expected a multiple of 20 ms, 20–2540 (0 would disable it), found {wd}"),

@@ -1,5 +1,5 @@
 //! The control loop's building blocks: the [`Clock`] (wall clock on the robot, [`SimClock`] in
-//! simulation) and the [`ControlTick`], one pass of ARCHITECTURE.md's "One control tick":
+//! simulation) and the [`ControlTick`], one pass of the control loop:
 //!
 //! 1. one Sync Read of the servos' state block (`mx::STATE_BLOCK_ADDRESS`/`LEN`): present
 //!    position, current, temperature;
@@ -17,14 +17,19 @@
 //! - [`sim_evaluator`]: the supervisor's [`Evaluator`](crate::supervisor::Evaluator) on the
 //!   simulated robot with the physics world.
 
+#[cfg(feature = "sim")]
 pub mod parallel_evaluator;
+#[cfg(feature = "sim")]
+mod sim_clock;
+#[cfg(feature = "sim")]
 pub mod sim_evaluator;
+
+#[cfg(feature = "sim")]
+pub use sim_clock::SimClock;
 
 use std::time::{Duration, Instant};
 
 use dyret_firmware_protocol::control_table::mx;
-use dyret_sim::clock::SimTime;
-use dyret_sim::SimRobot;
 
 use crate::dynamixel::{BusError, DynamixelBus};
 use crate::gait::{Gait, JointTargets};
@@ -95,54 +100,11 @@ impl Clock for WallClock {
     }
 }
 
-/// The simulated clock: waiting for the next tick advances the simulated robot (and its physics)
-/// to it, so a simulated run goes as fast as the CPU allows and is deterministic.
-#[derive(Debug)]
-pub struct SimClock {
-    robot: SimRobot,
-    start: SimTime,
-    period: Duration,
-    ticks: u64,
-    overruns: u64,
-}
-
-impl SimClock {
-    /// A clock on `robot` ticking every `period`, starting at the robot's present time.
-    pub fn new(robot: SimRobot, period: Duration) -> Self {
-        let start = robot.now();
-        Self {
-            robot,
-            start,
-            period,
-            ticks: 0,
-            overruns: 0,
-        }
-    }
-}
-
-impl Clock for SimClock {
-    fn wait_next_tick(&mut self) -> f64 {
-        let offset = self
-            .period
-            .saturating_mul(u32::try_from(self.ticks).unwrap_or(u32::MAX));
-        let due = self.start.after(offset);
-        if self.robot.now() > due {
-            self.overruns += 1;
-        }
-        self.robot.advance_to(due);
-        self.ticks += 1;
-        offset.as_secs_f64()
-    }
-
-    fn overruns(&self) -> u64 {
-        self.overruns
-    }
-}
-
 /// Safety thresholds checked every tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SafetyLimits {
-    /// A servo at or above this temperature stops the evaluation, °C (issue 7: 70 °C).
+    /// A servo at or above this temperature stops the evaluation, °C (70 °C by default: the
+    /// daemon's `[limits]`).
     pub stop_temperature_c: f64,
     /// Trunk tilt (IMU orientation) above which the robot has fallen, rad.
     pub max_tilt_rad: f64,

@@ -36,9 +36,6 @@ use crate::imu::{ImuError, Mti30, MtiOptions};
 use crate::robot::{Calibration, Joint, JOINT_COUNT};
 use crate::supervisor::{EvalFault, EvalSpec, EvaluationOutcome, Evaluator};
 
-/// The actuator board's ID on DyRET's bus.
-pub const BOARD_ID: u8 = 20;
-
 /// How the simulated evaluations run.
 #[derive(Debug, Clone)]
 pub struct SimEvaluatorConfig {
@@ -148,7 +145,7 @@ impl SimEvaluator {
         let calibration = Calibration::nominal();
         let bus = DynamixelBus::new(robot.servo_port(), BusConfig::default());
         let options = StartupOptions {
-            board_id: BOARD_ID,
+            board_id: crate::robot::BOARD_ID,
             attempts: 1,
             home_actuators: config.morphology,
             ..StartupOptions::default()

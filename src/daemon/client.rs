@@ -30,15 +30,14 @@ pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(30);
 #[derive(Debug, Error)]
 pub enum ClientError {
     /// The socket could not be reached.
-    #[error(
-        "cannot connect to the dyret daemon at {}: {source}; is the daemon running? \
-         (systemctl status dyret)", .path.display()
-    )]
+    #[error("cannot connect to the dyret daemon at {}: {}", .path.display(), .problem)]
     Connect {
         /// The socket path.
         path: PathBuf,
-        /// Why.
-        source: io::Error,
+        /// What is wrong with it, for people, with what to do (see [`ConnectProblem`]).
+        problem: ConnectProblem,
+        /// The operating system's error.
+        error: io::Error,
     },
     /// The daemon refused the request.
     #[error("the daemon answered: {}", .0.message)]
@@ -55,6 +54,76 @@ pub enum ClientError {
     /// Reading or writing failed.
     #[error("control socket: {0}")]
     Io(#[from] io::Error),
+}
+
+/// Why a control socket could not be reached, diagnosed from the path itself so that the hint
+/// fits: a directory or a regular file given as the socket, a socket nobody listens on, no
+/// socket at all.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ConnectProblem {
+    /// Nothing exists at the path.
+    Missing {
+        /// The path is the robot's (under /run/dyret), where systemd starts the daemon.
+        system: bool,
+    },
+    /// The path is a directory.
+    Directory,
+    /// The path exists but is not a socket (a regular file, a device …).
+    NotASocket,
+    /// A socket, but no process accepts on it (a daemon that died and left it behind).
+    Refused {
+        /// As for [`ConnectProblem::Missing`].
+        system: bool,
+    },
+    /// The socket exists but this user may not use it.
+    PermissionDenied,
+    /// The daemon did not accept in time.
+    TimedOut(Duration),
+    /// Anything else the operating system said.
+    Other(String),
+}
+
+/// Where systemd's daemon puts its socket; hints about `systemctl` only make sense there.
+const SYSTEM_SOCKET_DIR: &str = "/run/dyret";
+
+impl ConnectProblem {
+    /// Tells what is at `path`, after connecting to it failed with `error`.
+    pub fn diagnose(path: &Path, error: &io::Error) -> Self {
+        use std::os::unix::fs::FileTypeExt as _;
+        let system = path.starts_with(SYSTEM_SOCKET_DIR);
+        match std::fs::metadata(path) {
+            Err(e) if e.kind() == io::ErrorKind::NotFound => Self::Missing { system },
+            Ok(m) if m.is_dir() => Self::Directory,
+            Ok(m) if !m.file_type().is_socket() => Self::NotASocket,
+            _ => match error.kind() {
+                io::ErrorKind::ConnectionRefused => Self::Refused { system },
+                io::ErrorKind::NotFound => Self::Missing { system },
+                io::ErrorKind::PermissionDenied => Self::PermissionDenied,
+                _ => Self::Other(error.to_string()),
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for ConnectProblem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        const SYSTEMCTL: &str = "start it with `sudo systemctl start dyret` (its log: \
+                                 `journalctl -u dyret -b`)";
+        const BY_HAND: &str = "start one on it with `dyret daemon --sim --socket` and this path \
+                               (the simulated robot), or point --socket or DYRET_SOCKET at the \
+                               socket of a running daemon";
+        match self {
+            Self::Missing { system: true } => write!(f, "no socket there: the daemon is not running; {SYSTEMCTL}"),
+            Self::Missing { system: false } => write!(f, "no socket there: no daemon runs with this socket; {BY_HAND}"),
+            Self::Directory => f.write_str("that is a directory, not a socket; give the socket's own path (e.g. /run/dyret/dyret.sock)"),
+            Self::NotASocket => f.write_str("that is not a socket (a regular file or a device); give the daemon's socket (e.g. /run/dyret/dyret.sock)"),
+            Self::Refused { system: true } => write!(f, "a socket, but nothing listens on it (the daemon stopped or crashed); {SYSTEMCTL}"),
+            Self::Refused { system: false } => write!(f, "a socket, but nothing listens on it (its daemon stopped or crashed); {BY_HAND}"),
+            Self::PermissionDenied => f.write_str("permission denied; join the daemon's group (`sudo usermod -aG dyret $USER`, then log in again)"),
+            Self::TimedOut(t) => write!(f, "the daemon did not accept the connection within {t:?} (busy or hung?)"),
+            Self::Other(e) => f.write_str(e),
+        }
+    }
 }
 
 /// A connection to the daemon.
@@ -92,11 +161,19 @@ impl Client {
         });
         let stream = match rx.recv_timeout(timeout) {
             Ok(Ok(stream)) => stream,
-            Ok(Err(source)) => return Err(ClientError::Connect { path, source }),
+            Ok(Err(error)) => {
+                let problem = ConnectProblem::diagnose(&path, &error);
+                return Err(ClientError::Connect {
+                    path,
+                    problem,
+                    error,
+                });
+            }
             Err(_) => {
                 return Err(ClientError::Connect {
                     path,
-                    source: io::Error::new(
+                    problem: ConnectProblem::TimedOut(timeout),
+                    error: io::Error::new(
                         io::ErrorKind::TimedOut,
                         format!("no connection within {timeout:?}"),
                     ),

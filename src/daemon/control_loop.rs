@@ -15,7 +15,7 @@
 //! Mode changes that need other writes (torque on/off by Sync Write to the 12 IDs, Profile
 //! Velocity for slow moves) happen in the tick that handles the command or the fault.
 //!
-//! An experiment's evaluations (issue #8, driven by
+//! An experiment's evaluations (driven by
 //! [`DaemonEvaluator`](super::evaluator::DaemonEvaluator)) are *jobs* of the loop, each answered
 //! on its own channel when it ends, so the loop never blocks:
 //! - [`Command::PrepareEvaluation`]: wait (a few seconds at most) for a transient fault to
@@ -30,11 +30,11 @@
 //!   operator's maintenance actions.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, SyncSender, TryRecvError};
+use std::sync::mpsc::SyncSender;
+
+use crossbeam_channel::TryRecvError;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-
-use dyret_sim::SimRobot;
 
 use super::api::{
     ApiError, ErrorKind, Event, FaultKind, ImuStatus, RobotState, ServoStatus, StatusReport,
@@ -46,7 +46,9 @@ use super::startup;
 use super::timing::TimingStats;
 use crate::actuators::{ActuatorBoard, ChannelSet};
 use crate::config::DaemonConfig;
-use crate::control::{Clock, ControlTick, Sensed, SimClock, WallClock};
+#[cfg(feature = "sim")]
+use crate::control::SimClock;
+use crate::control::{Clock, ControlTick, Sensed, WallClock};
 use crate::gait::{Complexity, Gait, Genotype, JointTargets, LegExtensions};
 use crate::robot::{Joint, JOINT_COUNT};
 use crate::supervisor::{EvalFault, EvalSpec, SampleRecord};
@@ -70,6 +72,39 @@ pub const REBOOT_WAIT_S: f64 = 0.5;
 
 /// Longest homing of the actuators, s (loop time; the longest stroke at 1 mm/s with a margin).
 pub const HOMING_TIMEOUT_S: f64 = 150.0;
+
+/// Longest wait for the actuators to reach an evaluation's leg lengths, s (loop time; the
+/// longest stroke at 1 mm/s with a margin, as for homing).
+pub const LENGTH_CHANGE_TIMEOUT_S: f64 = HOMING_TIMEOUT_S;
+
+/// How long a change of leg lengths from `from` (the last lengths read, if any) to `to` may
+/// take, s: the longest move at the actuators' speed, half as long again and 10 s more, at most
+/// [`LENGTH_CHANGE_TIMEOUT_S`]. Unknown present lengths count as the full stroke.
+pub fn length_change_deadline_s(from: Option<&[f64]>, to: &[f64; 8]) -> f64 {
+    let longest_mm = match from {
+        Some(from) if from.len() == to.len() => from
+            .iter()
+            .zip(to)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max),
+        _ => crate::robot::calibration::TIBIA_STROKE_MM,
+    };
+    (longest_mm / crate::robot::ACTUATOR_SPEED_MM_S * 1.5 + 10.0).min(LENGTH_CHANGE_TIMEOUT_S)
+}
+
+/// The sending end of the control loop's commands (the socket service, the evaluator).
+pub type CommandSender = crossbeam_channel::Sender<Envelope>;
+
+/// The control loop's end of its commands.
+pub type CommandReceiver = crossbeam_channel::Receiver<Envelope>;
+
+/// Commands waiting for the loop at most; a sender blocks (with a timeout) beyond that.
+pub const COMMAND_QUEUE: usize = 16;
+
+/// The control loop's command channel.
+pub fn command_channel() -> (CommandSender, CommandReceiver) {
+    crossbeam_channel::bounded(COMMAND_QUEUE)
+}
 
 /// Where a job's end is answered.
 pub type JobDone = SyncSender<Result<(), EvalFault>>;
@@ -133,6 +168,7 @@ pub enum LoopClock {
         start: Instant,
     },
     /// Simulated time, never ahead of `speed` × wall time.
+    #[cfg(feature = "sim")]
     Sim {
         /// The clock (advances the physics).
         clock: SimClock,
@@ -157,7 +193,8 @@ impl LoopClock {
     }
 
     /// The simulated clock of `robot` at `period`, paced to `speed`.
-    pub fn sim(robot: SimRobot, period: Duration, speed: SimSpeed) -> Self {
+    #[cfg(feature = "sim")]
+    pub fn sim(robot: dyret_sim::SimRobot, period: Duration, speed: SimSpeed) -> Self {
         Self::Sim {
             clock: SimClock::new(robot, period),
             speed,
@@ -177,6 +214,7 @@ impl LoopClock {
                     late_s: (start.elapsed().as_secs_f64() - t_s).max(0.0),
                 }
             }
+            #[cfg(feature = "sim")]
             Self::Sim {
                 clock,
                 speed,
@@ -346,6 +384,8 @@ enum JobKind {
     Prepare {
         start_rad: [f64; JOINT_COUNT],
         lengths: bool,
+        /// When waiting for the leg lengths gives up (a stuck actuator or a silent board).
+        lengths_until_s: f64,
         clear_until_s: f64,
         pose_until_s: Option<f64>,
     },
@@ -402,17 +442,20 @@ pub struct ControlLoop<S: Transport, I: Transport> {
     stats: TimingStats,
     shared: Arc<Shared>,
     events: tokio::sync::broadcast::Sender<Event>,
-    commands: Receiver<Envelope>,
+    commands: CommandReceiver,
     truth: Option<GroundTruth>,
     sensed: Sensed,
     findings: Vec<Finding>,
     hold_rad: [f64; JOINT_COUNT],
     rest_rad: [f64; JOINT_COUNT],
-    warnings: Vec<String>,
     tick_no: u64,
     imu_samples: u64,
     last_imu_t_s: f64,
     lengths_moving: bool,
+    /// The channels the last board status saw moving or homing.
+    moving_channels: ChannelSet,
+    /// Why the last board status read failed (`None`: it succeeded).
+    board_read_error: Option<String>,
     actuator_mm: Option<Vec<f64>>,
     now_s: f64,
     /// A torque-off (e-stop or fault) whose write failed: retried by broadcast every tick.
@@ -443,7 +486,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         backend: &'static str,
         shared: Arc<Shared>,
         events: tokio::sync::broadcast::Sender<Event>,
-        commands: Receiver<Envelope>,
+        commands: CommandReceiver,
         truth: Option<GroundTruth>,
     ) -> Self {
         let ids = tick.servo_ids();
@@ -467,12 +510,13 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             findings: Vec::with_capacity(8),
             hold_rad: rest,
             rest_rad: rest,
-            warnings: Vec::new(),
             tick_no: 0,
             prev_tick_t_s: None,
             imu_samples: 0,
             last_imu_t_s: 0.0,
             lengths_moving: false,
+            moving_channels: ChannelSet::NONE,
+            board_read_error: None,
             actuator_mm: None,
             now_s: 0.0,
             torque_off_pending: false,
@@ -613,6 +657,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             JobKind::Prepare {
                 start_rad,
                 lengths,
+                lengths_until_s,
                 clear_until_s,
                 pose_until_s,
             } => {
@@ -627,6 +672,22 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     return;
                 }
                 if *lengths && self.lengths_moving {
+                    if now >= *lengths_until_s {
+                        let fault =
+                            match (&self.board_read_error, self.moving_channels.iter().next()) {
+                                (Some(e), _) => EvalFault::CommFailure {
+                                    detail: format!(
+                                        "actuator board: no length reading while the legs change \
+                                     for the evaluation: {e}"
+                                    ),
+                                },
+                                (None, Some(c)) => EvalFault::StuckActuator {
+                                    actuator: c.index() as u8,
+                                },
+                                (None, None) => EvalFault::StuckActuator { actuator: 0 },
+                            };
+                        self.end_job(Err(fault));
+                    }
                     return;
                 }
                 match *pose_until_s {
@@ -888,7 +949,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 // Approach the gait's start pose slowly, then walk.
                 self.profile(true);
                 let period_s = self.config.control.period().as_secs_f64();
-                let rate = (duration_s / period_s).ceil() as usize + 8;
+                let rate = ((duration_s / period_s).ceil() as usize).saturating_add(8);
                 let walk = Walk {
                     gait: *gait,
                     complexity,
@@ -982,6 +1043,10 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     kind: JobKind::Prepare {
                         start_rad,
                         lengths: lengths_mm.is_some(),
+                        lengths_until_s: self.now_s
+                            + lengths_mm.as_ref().map_or(0.0, |mm| {
+                                length_change_deadline_s(self.actuator_mm.as_deref(), mm)
+                            }),
                         clear_until_s: self.now_s + PREPARE_FAULT_WAIT_S,
                         pose_until_s: None,
                     },
@@ -1022,7 +1087,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 self.hold_rad = start;
                 self.profile(true);
                 let period_s = self.config.control.period().as_secs_f64();
-                let n = (spec.timeout_s / period_s).ceil() as usize + 8;
+                let n = ((spec.timeout_s / period_s).ceil() as usize).saturating_add(8);
                 let walk = Walk {
                     gait: *gait,
                     complexity: 0.0,
@@ -1343,12 +1408,13 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         findings.clear();
         self.safety.check(t_s, &self.sensed, &mut findings);
         let board_every = if self.lengths_moving { 10 } else { 50 };
-        if self.tick_no % board_every == 0 {
+        if self.tick_no.is_multiple_of(board_every) {
             match self.board.read_status(&mut self.tick.bus) {
                 Ok(status) => {
                     self.safety.check_board(&status, &mut findings);
-                    self.lengths_moving =
-                        !status.moving().is_empty() || !status.homing().is_empty();
+                    self.board_read_error = None;
+                    self.moving_channels = ChannelSet(status.moving().0 | status.homing().0);
+                    self.lengths_moving = !self.moving_channels.is_empty();
                     if matches!(
                         self.job.as_ref().map(|j| &j.kind),
                         Some(JobKind::Rehome { .. })
@@ -1359,17 +1425,17 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     }
                     self.actuator_mm = Some(status.length_mm.to_vec());
                 }
-                Err(e) => tracing::debug!(error = %e, "board status read failed"),
+                Err(e) => {
+                    tracing::debug!(error = %e, "board status read failed");
+                    self.board_read_error = Some(e.to_string());
+                }
             }
         }
         for f in findings.drain(..) {
             match f {
                 Finding::Warning(w) => {
                     tracing::warn!("{w}");
-                    self.emit(Event::Warning { detail: w.clone() });
-                    if self.warnings.len() < 32 {
-                        self.warnings.push(w);
-                    }
+                    self.emit(Event::Warning { detail: w });
                 }
                 Finding::Fault {
                     kind: FaultKind::Fall,
@@ -1384,7 +1450,8 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         self.prev_tick_t_s = Some(t_s);
         let watchdog_s = f64::from(self.config.servo_settings.bus_watchdog_ms) / 1000.0;
         if watchdog_s > 0.0
-            && (gap_s >= 0.5 * watchdog_s || self.tick_no % WATCHDOG_CHECK_EVERY_TICKS == 0)
+            && (gap_s >= 0.5 * watchdog_s
+                || self.tick_no.is_multiple_of(WATCHDOG_CHECK_EVERY_TICKS))
         {
             self.check_bus_watchdog(gap_s);
         }
@@ -1405,7 +1472,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         // 6. Bookkeeping.
         let busy = started.elapsed().as_secs_f64();
         self.stats.record(t_s, time.late_s, busy);
-        if self.tick_no % 5 == 0 {
+        if self.tick_no.is_multiple_of(5) {
             self.publish();
         }
         true
@@ -1417,6 +1484,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         let answered: [bool; JOINT_COUNT] = std::array::from_fn(|i| self.sensed.servos[i].answered);
         let last = self.tick.last_goal_ticks_rad();
         let mut walk_done = false;
+        let mut profile_failed = None;
         let goals = match &mut self.mode {
             Mode::Resting => self.rest_rad,
             Mode::Holding => self.hold_rad,
@@ -1438,11 +1506,15 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                                 e.start_xy = truth.map(|p| [p[0], p[1]]);
                             }
                             let s = &self.config.servo_settings;
-                            let _ = startup::set_profile_velocity(
+                            // With the slow-move profile still set the gait would be smoothed
+                            // out of shape: not a walk worth scoring.
+                            if let Err(e) = startup::set_profile_velocity(
                                 &mut self.tick.bus,
                                 &self.ids,
                                 s.walking_profile_velocity_rpm,
-                            );
+                            ) {
+                                profile_failed = Some(e.to_string());
+                            }
                         }
                     }
                     Some(t0) => {
@@ -1481,6 +1553,13 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             self.end_walk_with("done", None);
             self.hold_rad = goals;
             self.set_mode(Mode::Holding, "walk done");
+        }
+        if let Some(e) = profile_failed {
+            self.fault(
+                FaultKind::Communication,
+                format!("setting the walking profile velocity failed: {e}"),
+            );
+            return self.hold_rad;
         }
         goals
     }
@@ -1530,7 +1609,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             }),
             actuator_lengths_mm: self.actuator_mm.clone(),
             walk,
-            warnings: self.warnings.clone(),
+            warnings: self.safety.warnings(),
             experiment: None,
             prompt: None,
         };

@@ -19,11 +19,11 @@
 //! [`EvalFault::Interrupted`] at once.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender};
+use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError};
 use std::sync::Arc;
 use std::time::Duration;
 
-use super::control_loop::{Command, Envelope};
+use super::control_loop::{Command, CommandSender};
 use super::service::send_command;
 use crate::gait::{Complexity, Gait, Genotype, LegExtensions};
 use crate::supervisor::{
@@ -37,7 +37,7 @@ pub const JOB_TIMEOUT: Duration = Duration::from_secs(30 * 60);
 /// The robot of a daemon-run experiment (see the [module docs](self)).
 #[derive(Debug)]
 pub struct DaemonEvaluator {
-    commands: SyncSender<Envelope>,
+    commands: CommandSender,
     complexity: Complexity,
     morphology: bool,
     stop_at_distance: bool,
@@ -52,7 +52,7 @@ impl DaemonEvaluator {
     /// # Errors
     /// A complexity outside [0, 1].
     pub fn new(
-        commands: SyncSender<Envelope>,
+        commands: CommandSender,
         config: &ExperimentConfig,
         stopping: Arc<AtomicBool>,
     ) -> Result<Self, EvalFault> {
@@ -167,7 +167,9 @@ impl Evaluator for DaemonEvaluator {
             done,
         })?;
         // At real time the walk takes the timeout; a margin for a slow loop.
-        let timeout = Duration::from_secs_f64(spec.timeout_s * 4.0 + 60.0);
+        // The experiment's validation bounds the timeout; never panic on it all the same.
+        let timeout = Duration::try_from_secs_f64(spec.timeout_s * 4.0 + 60.0)
+            .unwrap_or(Duration::from_secs(3600));
         match self.wait(&rx, timeout) {
             Ok(samples) => Ok(EvaluationOutcome {
                 samples,

@@ -2,7 +2,7 @@
 //! on its own thread ([`control_loop`]), its safety rules ([`safety`]) and timing statistics
 //! ([`timing`]), the [`Service`](api::Service) the socket calls ([`service`]), the socket server
 //! ([`socket`]) and its client ([`client`]), the operator of experiments run by the daemon
-//! ([`operator`]) and its robot ([`evaluator`]), assembling it all ([`run`]) and systemd integration ([`notify`]).
+//! ([`operator`]) and its robot ([`evaluator`]), assembling it all ([`run`]; on the simulated robot `sim_platform`) and systemd integration ([`notify`]).
 
 pub mod api;
 pub mod client;
@@ -13,6 +13,8 @@ pub mod operator;
 pub mod run;
 pub mod safety;
 pub mod service;
+#[cfg(feature = "sim")]
+pub mod sim_platform;
 pub mod socket;
 pub mod startup;
 pub mod timing;

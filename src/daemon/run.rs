@@ -8,13 +8,9 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use dyret_sim::devices::mti::{MtiConfig, MtiHandle};
-use dyret_sim::world::{PhysicsPlant, StartPose, WorldConfig};
-use dyret_sim::{SimConfig, SimRobot};
-
 use super::api::{LoopTiming, RobotState, StatusReport};
 use super::control_loop::{
-    rest_pose_rad, Command, ControlLoop, GroundTruth, LoopClock, Shared, SimSpeed, WorldReset,
+    rest_pose_rad, Command, ControlLoop, GroundTruth, LoopClock, Shared, WorldReset,
 };
 use super::service::DaemonService;
 use super::startup::{self, StartupError, StartupOptions};
@@ -63,12 +59,21 @@ impl From<Arc<AtomicBool>> for Signals {
     }
 }
 
+/// What a daemon on the simulated robot keeps of it (for ground truth and fault injection).
+#[cfg(feature = "sim")]
+pub(super) type SimParts = (dyret_sim::SimRobot, dyret_sim::devices::mti::MtiHandle);
+
+/// A robot build has no simulated robot: nothing to keep.
+#[cfg(not(feature = "sim"))]
+pub(super) type SimParts = std::convert::Infallible;
+
 /// The running daemon.
 pub struct Daemon {
-    service: Arc<DaemonService>,
-    shared: Arc<Shared>,
-    thread: Option<JoinHandle<()>>,
-    sim: Option<(SimRobot, MtiHandle)>,
+    pub(super) service: Arc<DaemonService>,
+    pub(super) shared: Arc<Shared>,
+    pub(super) thread: Option<JoinHandle<()>>,
+    #[cfg_attr(not(feature = "sim"), allow(dead_code))]
+    pub(super) sim: Option<SimParts>,
 }
 
 impl std::fmt::Debug for Daemon {
@@ -117,7 +122,7 @@ fn options_of(config: &DaemonConfig) -> StartupOptions {
 /// The IMU driver's options from the configuration: the output at `imu.output_rate_hz` (the
 /// driver refuses, before sending it, an output the line's baud rate cannot carry) and the
 /// stale timeout.
-fn imu_options(config: &DaemonConfig) -> MtiOptions {
+pub(super) fn imu_options(config: &DaemonConfig) -> MtiOptions {
     let rate = u16::try_from(config.imu.output_rate_hz).unwrap_or(u16::MAX);
     MtiOptions {
         output: crate::imu::output_at(rate),
@@ -128,7 +133,7 @@ fn imu_options(config: &DaemonConfig) -> MtiOptions {
 
 /// [`Mti30::open`] with the configuration's filter profile: connect, SetFilterProfile, the
 /// output (checked against the line first), measurement.
-fn open_mti<T: Transport>(
+pub(super) fn open_mti<T: Transport>(
     transport: T,
     baud_switch: Option<crate::imu::BaudSwitch<T>>,
     options: MtiOptions,
@@ -143,7 +148,7 @@ fn open_mti<T: Transport>(
 }
 
 /// Names the configuration's IMU settings in an IMU start-up error.
-fn imu_problem(config: &DaemonConfig, e: &crate::imu::ImuError) -> String {
+pub(super) fn imu_problem(config: &DaemonConfig, e: &crate::imu::ImuError) -> String {
     match e {
         crate::imu::ImuError::OutputTooLarge { .. } => format!(
             "imu.output_rate_hz = {} Hz: {e}; lower the rate or raise imu.baud",
@@ -162,7 +167,7 @@ fn tick_limits(config: &DaemonConfig) -> TickLimits {
 
 /// Start-up on this thread, then the loop; `Ok` is sent on `ready` once start-up finished.
 #[allow(clippy::too_many_arguments)]
-fn start_and_run<S: Transport, I: Transport>(
+pub(super) fn start_and_run<S: Transport, I: Transport>(
     bus: DynamixelBus<S>,
     open_imu: impl FnOnce() -> Result<Mti30<I>, (String, String)>,
     config: DaemonConfig,
@@ -172,7 +177,7 @@ fn start_and_run<S: Transport, I: Transport>(
     backend: &'static str,
     shared: Arc<Shared>,
     events: tokio::sync::broadcast::Sender<super::api::Event>,
-    commands: std::sync::mpsc::Receiver<super::control_loop::Envelope>,
+    commands: super::control_loop::CommandReceiver,
     truth: Option<GroundTruth>,
     world_reset: Option<WorldReset>,
     ready: std::sync::mpsc::SyncSender<Result<(), StartupError>>,
@@ -263,14 +268,14 @@ fn start_and_run<S: Transport, I: Transport>(
     lp.run();
 }
 
-struct Parts {
-    shared: Arc<Shared>,
-    events: tokio::sync::broadcast::Sender<super::api::Event>,
-    commands: std::sync::mpsc::Receiver<super::control_loop::Envelope>,
-    service: Arc<DaemonService>,
+pub(super) struct Parts {
+    pub(super) shared: Arc<Shared>,
+    pub(super) events: tokio::sync::broadcast::Sender<super::api::Event>,
+    pub(super) commands: super::control_loop::CommandReceiver,
+    pub(super) service: Arc<DaemonService>,
 }
 
-fn parts(backend: &str, config: &DaemonConfig, signals: Signals) -> Parts {
+pub(super) fn parts(backend: &str, config: &DaemonConfig, signals: Signals) -> Parts {
     let shared = Arc::new(Shared {
         status: Mutex::new(initial_status(backend, config.control.loop_rate_hz)),
         tick: AtomicU64::new(0),
@@ -283,7 +288,7 @@ fn parts(backend: &str, config: &DaemonConfig, signals: Signals) -> Parts {
         running: AtomicBool::new(true),
     });
     let (events, _) = tokio::sync::broadcast::channel(1024);
-    let (tx, commands) = sync_channel(16);
+    let (tx, commands) = super::control_loop::command_channel();
     let service = Arc::new(
         DaemonService::new(tx, shared.clone(), events.clone())
             .with_state_dir(config.paths.state_dir.clone()),
@@ -297,97 +302,6 @@ fn parts(backend: &str, config: &DaemonConfig, signals: Signals) -> Parts {
 }
 
 impl Daemon {
-    /// Starts on the simulated DyRET (physics world) at `speed`; `signals` are the process's
-    /// flags (an `Arc<AtomicBool>` is the SIGUSR1 e-stop flag alone).
-    ///
-    /// # Errors
-    /// A start-up failure.
-    pub fn start_sim(
-        config: DaemonConfig,
-        calibration: Calibration,
-        speed: SimSpeed,
-        signals: impl Into<Signals>,
-    ) -> Result<Self, DaemonError> {
-        Self::start_sim_with(config, calibration, speed, signals, |_| Ok(()))
-    }
-
-    /// As [`start_sim`](Self::start_sim), with `prepare` run on the simulated robot before
-    /// start-up (fault injection: a servo silent from the start, …).
-    ///
-    /// # Errors
-    /// `prepare`'s error, or a start-up failure.
-    pub fn start_sim_with(
-        config: DaemonConfig,
-        calibration: Calibration,
-        speed: SimSpeed,
-        signals: impl Into<Signals>,
-        prepare: impl FnOnce(&SimRobot) -> Result<(), String>,
-    ) -> Result<Self, DaemonError> {
-        let plant = PhysicsPlant::dyret(WorldConfig::default())
-            .map_err(|e| DaemonError::Sim(e.to_string()))?;
-        let (robot, mti) =
-            SimRobot::dyret_with_mti(plant, SimConfig::default(), MtiConfig::default());
-        prepare(&robot).map_err(DaemonError::Sim)?;
-        let p = parts("sim", &config, signals.into());
-        let (ready_tx, ready) = sync_channel(1);
-        let r = robot.clone();
-        let Parts {
-            shared,
-            events,
-            commands,
-            service,
-        } = p;
-        let shared2 = shared.clone();
-        let thread = std::thread::Builder::new()
-            .name("dyret-control".into())
-            .spawn(move || {
-                let bus = DynamixelBus::new(r.servo_port(), BusConfig::default());
-                let imu_port = r.imu_port();
-                let imu_options = imu_options(&config);
-                let imu_config = config.clone();
-                let period = config.control.period();
-                let truth_robot = r.clone();
-                let truth: GroundTruth = Box::new(move || {
-                    truth_robot
-                        .with_plant_as::<PhysicsPlant, _>(|p| p.ground_truth())
-                        .map(|g| [g.position_m[0], g.position_m[1], g.position_m[2]])
-                });
-                let reset_robot = r.clone();
-                let world_reset: WorldReset = Box::new(move |joints_rad| {
-                    reset_robot.with_plant_as::<PhysicsPlant, _>(|p| {
-                        p.reset_to(&StartPose {
-                            joints_rad: *joints_rad,
-                            tilt_rad: [0.0; 2],
-                        });
-                    });
-                });
-                let clock_robot = r.clone();
-                let wait_robot = r.clone();
-                start_and_run(
-                    bus,
-                    move || {
-                        open_mti(imu_port, None, imu_options, &imu_config).map_err(|e| {
-                            let problem = imu_problem(&imu_config, &e);
-                            ("the simulated IMU line".to_owned(), problem)
-                        })
-                    },
-                    config,
-                    calibration,
-                    move || LoopClock::sim(clock_robot, period, speed),
-                    &mut |d| wait_robot.advance_by(d),
-                    "sim",
-                    shared2,
-                    events,
-                    commands,
-                    Some(truth),
-                    Some(world_reset),
-                    ready_tx,
-                );
-            })
-            .map_err(|_| DaemonError::Thread)?;
-        Self::finish(service, shared, thread, ready, Some((robot, mti)))
-    }
-
     /// Starts on the serial ports of `config`.
     ///
     /// # Errors
@@ -460,12 +374,12 @@ impl Daemon {
         Self::finish(service, shared, thread, ready, None)
     }
 
-    fn finish(
+    pub(super) fn finish(
         service: Arc<DaemonService>,
         shared: Arc<Shared>,
         thread: JoinHandle<()>,
         ready: std::sync::mpsc::Receiver<Result<(), StartupError>>,
-        sim: Option<(SimRobot, MtiHandle)>,
+        sim: Option<SimParts>,
     ) -> Result<Self, DaemonError> {
         match ready.recv() {
             Ok(Ok(())) => Ok(Self {
@@ -488,16 +402,6 @@ impl Daemon {
     /// The service (for the socket server and in-process tests).
     pub fn service(&self) -> Arc<DaemonService> {
         self.service.clone()
-    }
-
-    /// The simulated robot, on the sim.
-    pub fn sim_robot(&self) -> Option<&SimRobot> {
-        self.sim.as_ref().map(|(r, _)| r)
-    }
-
-    /// The simulated IMU, on the sim.
-    pub fn sim_imu(&self) -> Option<&MtiHandle> {
-        self.sim.as_ref().map(|(_, m)| m)
     }
 
     /// Whether the control loop is running.

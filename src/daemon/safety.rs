@@ -56,11 +56,16 @@ fn slot(kind: FaultKind) -> usize {
 pub struct Safety {
     limits: LimitsConfig,
     ids: [u8; JOINT_COUNT],
-    warned: [bool; JOINT_COUNT],
+    /// The present temperature of each servo at or above the warning temperature (cleared
+    /// once it is [`WARN_HYSTERESIS_C`] below it), °C.
+    warm_c: [Option<f64>; JOINT_COUNT],
     comm_failures: u32,
     last_imu_s: Option<f64>,
     active: [Option<String>; KINDS],
 }
+
+/// How far below the warning temperature a servo must cool before its warning clears, °C.
+pub const WARN_HYSTERESIS_C: f64 = 2.0;
 
 impl Safety {
     /// Rules with `limits` for the servos `ids` (joint order).
@@ -68,11 +73,30 @@ impl Safety {
         Self {
             limits,
             ids,
-            warned: [false; JOINT_COUNT],
+            warm_c: [None; JOINT_COUNT],
             comm_failures: 0,
             last_imu_s: None,
             active: Default::default(),
         }
+    }
+
+    /// The warnings that hold now (for the status): each servo still warm, at its present
+    /// temperature. A warning that no longer holds is not listed.
+    pub fn warnings(&self) -> Vec<String> {
+        self.warm_c
+            .iter()
+            .enumerate()
+            .filter_map(|(i, t)| {
+                t.map(|t| {
+                    format!(
+                        "servo {} ({}) at {t} °C (warning at {} °C)",
+                        self.ids[i],
+                        Joint::ALL[i],
+                        self.limits.temperature_warn_c
+                    )
+                })
+            })
+            .collect()
     }
 
     /// Consecutive failed ticks so far.
@@ -157,14 +181,20 @@ impl Safety {
                 continue;
             }
             let t = sensed.record.joint_temperature_c[i];
-            if t >= self.limits.temperature_warn_c && !self.warned[i] {
-                self.warned[i] = true;
-                out.push(Finding::Warning(format!(
-                    "servo {} ({}) at {t} °C (warning at {} °C)",
-                    self.ids[i],
-                    Joint::ALL[i],
-                    self.limits.temperature_warn_c
-                )));
+            if t >= self.limits.temperature_warn_c {
+                if self.warm_c[i].is_none() {
+                    out.push(Finding::Warning(format!(
+                        "servo {} ({}) at {t} °C (warning at {} °C)",
+                        self.ids[i],
+                        Joint::ALL[i],
+                        self.limits.temperature_warn_c
+                    )));
+                }
+                self.warm_c[i] = Some(t);
+            } else if t < self.limits.temperature_warn_c - WARN_HYSTERESIS_C {
+                self.warm_c[i] = None;
+            } else if let Some(w) = self.warm_c[i].as_mut() {
+                *w = t;
             }
             if t >= self.limits.temperature_stop_c && hot.is_none() {
                 hot = Some(format!(
@@ -334,6 +364,34 @@ mod tests {
         assert!(s.is_active(FaultKind::Overheated));
         assert!(s.cooled(&healthy()));
         assert!(!s.is_active(FaultKind::Overheated));
+    }
+
+    #[test]
+    fn the_status_lists_a_warning_only_while_it_holds() {
+        let mut s = safety();
+        let mut out = Vec::new();
+        let mut warm = healthy();
+        warm.record.joint_temperature_c[4] = 55.0;
+        s.check(0.0, &warm, &mut out);
+        assert_eq!(s.warnings().len(), 1);
+        assert!(s.warnings()[0].contains("at 55 °C"), "{:?}", s.warnings());
+        // Warmer: the present temperature, still one warning and no new event.
+        warm.record.joint_temperature_c[4] = 58.0;
+        s.check(0.01, &warm, &mut out);
+        assert_eq!(out.len(), 1);
+        assert!(s.warnings()[0].contains("at 58 °C"), "{:?}", s.warnings());
+        // Just below the warning temperature: kept (no flapping) …
+        let mut cooling = healthy();
+        cooling.record.joint_temperature_c[4] = s.limits.temperature_warn_c - 0.5;
+        s.check(0.02, &cooling, &mut out);
+        assert_eq!(s.warnings().len(), 1);
+        // … cooled to 37 °C: gone.
+        cooling.record.joint_temperature_c[4] = 37.0;
+        s.check(0.03, &cooling, &mut out);
+        assert!(s.warnings().is_empty(), "{:?}", s.warnings());
+        // Warm again later: warned again.
+        s.check(0.04, &warm, &mut out);
+        assert_eq!(out.len(), 2);
     }
 
     #[test]

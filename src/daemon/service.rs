@@ -14,13 +14,13 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{sync_channel, SyncSender};
+use std::sync::mpsc::sync_channel;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use super::api::{ApiError, ErrorKind, Event, Request, Response, RobotState, Service};
-use super::control_loop::{Command, Envelope, Shared};
+use super::control_loop::{Command, CommandSender, Envelope, Shared};
 use super::evaluator::DaemonEvaluator;
 use super::operator::{action_name, SocketOperator};
 use crate::gait::{Complexity, Gait, Genotype, LegExtensions};
@@ -37,11 +37,11 @@ pub const ACK_TIMEOUT: Duration = Duration::from_secs(2);
 ///
 /// # Errors
 /// The loop refused it, or did not answer in time.
-pub fn send_command(commands: &SyncSender<Envelope>, command: Command) -> Result<u64, ApiError> {
+pub fn send_command(commands: &CommandSender, command: Command) -> Result<u64, ApiError> {
     let (ack, done) = sync_channel(1);
     let gone = || ApiError::new(ErrorKind::Failed, "the control loop is not running");
     commands
-        .send_timeout_compat(Envelope { command, ack })
+        .send_timeout(Envelope { command, ack }, ACK_TIMEOUT)
         .map_err(|_| gone())?;
     match done.recv_timeout(ACK_TIMEOUT) {
         Ok(r) => r,
@@ -90,7 +90,7 @@ impl Experiments {
 /// The daemon as the socket server sees it.
 #[derive(Debug, Clone)]
 pub struct DaemonService {
-    commands: SyncSender<Envelope>,
+    commands: CommandSender,
     shared: Arc<Shared>,
     events: tokio::sync::broadcast::Sender<Event>,
     experiments: Arc<Experiments>,
@@ -99,7 +99,7 @@ pub struct DaemonService {
 impl DaemonService {
     /// A service over the loop's command channel, shared state and event sender.
     pub fn new(
-        commands: SyncSender<Envelope>,
+        commands: CommandSender,
         shared: Arc<Shared>,
         events: tokio::sync::broadcast::Sender<Event>,
     ) -> Self {
@@ -244,9 +244,10 @@ impl DaemonService {
         })?;
         let mut supervisor =
             Supervisor::open_or_create(&state_dir, config.clone()).map_err(|e| match e {
-                SupervisorError::ConfigMismatch(_) | SupervisorError::Config(_) => {
+                SupervisorError::ConfigMismatch { .. } | SupervisorError::Config(_) => {
                     bad(e.to_string())
                 }
+                SupervisorError::Lock(_) => ApiError::new(ErrorKind::NotAllowed, e.to_string()),
                 e => ApiError::new(ErrorKind::Failed, e.to_string()),
             })?;
         let view = Arc::new(Mutex::new(supervisor.view()));
@@ -329,27 +330,6 @@ impl DaemonService {
         Response::Ok {
             message: message.into(),
             tick: Some(tick),
-        }
-    }
-}
-
-trait SendCompat<T> {
-    fn send_timeout_compat(&self, t: T) -> Result<(), ()>;
-}
-
-impl<T> SendCompat<T> for SyncSender<T> {
-    /// `try_send`, retried for up to [`ACK_TIMEOUT`] while the channel is full.
-    fn send_timeout_compat(&self, mut t: T) -> Result<(), ()> {
-        let deadline = Instant::now() + ACK_TIMEOUT;
-        loop {
-            match self.try_send(t) {
-                Ok(()) => return Ok(()),
-                Err(std::sync::mpsc::TrySendError::Full(back)) if Instant::now() < deadline => {
-                    t = back;
-                    std::thread::sleep(Duration::from_millis(1));
-                }
-                Err(_) => return Err(()),
-            }
         }
     }
 }

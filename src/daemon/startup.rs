@@ -65,7 +65,7 @@ pub struct StartupOptions {
 impl Default for StartupOptions {
     fn default() -> Self {
         Self {
-            board_id: crate::control::sim_evaluator::BOARD_ID,
+            board_id: crate::robot::BOARD_ID,
             return_delay: Duration::ZERO,
             status_return_level: 1,
             servo_settings: None,
@@ -215,8 +215,9 @@ pub fn configure_servo<S: Transport>(
 /// # Errors
 /// The bus.
 pub fn broadcast_torque_off<S: Transport>(bus: &mut DynamixelBus<S>) -> Result<(), BusError> {
-    bus.write_field(BROADCAST_ID, &mx::TORQUE_ENABLE, 0)
-        .map(|_| ())
+    bus.write_field(BROADCAST_ID, &mx::TORQUE_ENABLE, 0)?;
+    // Done means on the wire: an e-stop is confirmed only once every servo has the bytes.
+    bus.wait_sent()
 }
 
 /// Writes every servo's present position (clamped to its calibrated limits) as its goal, so

@@ -202,6 +202,8 @@ pub struct DynamixelBus<T: Transport> {
     multi: Store,
     ids: Vec<u8>,
     stats: BusStats,
+    /// When the last instruction sent has left the wire (transport time).
+    sent_until: Duration,
 }
 
 impl<T: Transport> std::fmt::Debug for DynamixelBus<T> {
@@ -230,6 +232,7 @@ impl<T: Transport> DynamixelBus<T> {
             multi: Store::default(),
             ids: Vec::with_capacity(IDS),
             stats: BusStats::default(),
+            sent_until: Duration::ZERO,
         }
     }
 
@@ -431,7 +434,31 @@ impl<T: Transport> DynamixelBus<T> {
         self.transport.write_all(bytes)?;
         self.stats.transactions += 1;
         self.stats.bytes_written += len as u64;
+        self.sent_until = start + wire_time(len, self.transport.baud_rate());
         Ok(start)
+    }
+
+    /// Waits until the last instruction sent has left the wire, so that every device on the bus
+    /// has it when this returns (what an e-stop confirms). Bytes arriving meanwhile are dropped:
+    /// after an unanswered instruction none belong to anything.
+    ///
+    /// # Errors
+    /// The transport failed.
+    pub fn wait_sent(&mut self) -> Result<(), BusError> {
+        // A few µs past the last stop bit, for the device to take the packet in.
+        let until = self.sent_until + Duration::from_micros(10);
+        let mut scratch = [0u8; 64];
+        // Bounded: each read either waits out the rest or returns a byte that shortens it.
+        for _ in 0..1024 {
+            let now = self.transport.now();
+            if now >= until {
+                break;
+            }
+            if self.transport.read(&mut scratch, until - now)? == 0 {
+                break;
+            }
+        }
+        Ok(())
     }
 
     /// Encodes with `encode` into the reusable buffer, growing it if the packet does not fit.

@@ -1,5 +1,5 @@
-//! The Xsens MTi-30 AHRS over any [`Transport`](crate::transport::Transport) (Xbus; facts in
-//! `../shared/reference/xbus.md`, codec in `dyret_firmware_protocol::xbus`).
+//! The Xsens MTi-30 AHRS over any [`Transport`](crate::transport::Transport) (Xbus; the protocol
+//! in `firmware-protocol/XBUS.md` and `docs/imu.md`, codec in `dyret_firmware_protocol::xbus`).
 //!
 //! # Bring-up
 //! [`Mti30::open`] = [`Mti30::connect`] + [`Mti30::configure_output`] + [`Mti30::start_measurement`]:

@@ -595,8 +595,8 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles, ReportError> 
     );
     let _ = writeln!(
         h,
-        "<h1>dyret report</h1>\n<p>{} experiments in <code>{}</code> ({finished} finished; unfinished ones appear in the curves only). Budgets: {}. Complexities: {}. Hypervolume reference point: speed {} m/min, stability {}.</p>",
-        exps.len(),
+        "<h1>dyret report</h1>\n<p>{} in <code>{}</code> ({finished} finished; unfinished ones appear in the curves only). Budgets: {}. Complexities: {}. Hypervolume reference point: speed {} m/min, stability {}.</p>",
+        if exps.len() == 1 { "1 experiment".to_string() } else { format!("{} experiments", exps.len()) },
         esc(&dir.display().to_string()),
         budgets.iter().map(|b| b.to_string()).collect::<Vec<_>>().join(", "),
         complexities
@@ -615,7 +615,15 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles, ReportError> 
     );
     for (b, c, s) in &best_rows {
         let (m, ci, n) = s
-            .map(|s| (format!("{:.4}", s.mean), format!("± {:.4}", s.ci95), s.n))
+            // One run has no spread: no "± 0" that reads like a measured one.
+            .map(|s| {
+                let ci = if s.n > 1 {
+                    format!("± {:.4}", s.ci95)
+                } else {
+                    "– (one run)".into()
+                };
+                (format!("{:.4}", s.mean), ci, s.n)
+            })
             .unwrap_or_else(|| ("–".into(), "–".into(), 0));
         let _ = writeln!(
             h,
@@ -647,7 +655,13 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles, ReportError> 
                 .find(|x| x.budget == b && (x.complexity - c).abs() < 1e-9);
             let text = cell
                 .and_then(|x| Stats::of(&x.finals(&exps)))
-                .map(|s| format!("{:.3} ± {:.3}", s.mean, s.sd))
+                .map(|s| {
+                    if s.n > 1 {
+                        format!("{:.3} ± {:.3}", s.mean, s.sd)
+                    } else {
+                        format!("{:.3} (one run)", s.mean)
+                    }
+                })
                 .unwrap_or_else(|| "–".into());
             let _ = write!(h, "<td>{text}</td>");
         }

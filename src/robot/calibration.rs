@@ -363,7 +363,7 @@ pub fn channel_name(channel: Channel) -> &'static str {
 /// The physical stroke of a channel, mm.
 #[must_use]
 pub fn channel_stroke_mm(channel: Channel) -> f64 {
-    if channel.index() % 2 == 0 {
+    if channel.index().is_multiple_of(2) {
         FEMUR_STROKE_MM
     } else {
         TIBIA_STROKE_MM

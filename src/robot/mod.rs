@@ -13,6 +13,13 @@ use std::fmt;
 /// Number of servo joints.
 pub const JOINT_COUNT: usize = 12;
 
+/// The actuator board's ID on the servo bus (its factory default).
+pub const BOARD_ID: u8 = dyret_firmware_protocol::control_table::actuator_board::DEFAULT_ID;
+
+/// How fast DyRET's linear actuators change a leg's length, mm/s (about; the full 95 mm tibia
+/// stroke takes about 95 s).
+pub const ACTUATOR_SPEED_MM_S: f64 = 1.0;
+
 /// The legs, in the robot's order (shared with the gait).
 pub use crate::gait::Leg;
 

@@ -117,6 +117,12 @@ pub struct ExperimentConfig {
     pub mutation: MutationConfig,
 }
 
+/// The longest evaluation an experiment may ask for, s (the paper's is 10 s).
+pub const MAX_EVAL_TIMEOUT_S: f64 = 600.0;
+
+/// The longest distance an evaluation may be asked to walk, m (the paper's is 1 m).
+pub const MAX_EVAL_DISTANCE_M: f64 = 100.0;
+
 /// An unusable experiment configuration.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum ConfigError {
@@ -144,9 +150,10 @@ pub enum ConfigError {
         /// The population size.
         population: usize,
     },
-    /// A non-positive or non-finite evaluation length.
+    /// A non-positive, non-finite or absurd evaluation length.
     #[error(
-        "evaluation distance and timeout must be finite and > 0, got {distance_m} m, {timeout_s} s"
+        "evaluation distance must be in (0, {MAX_EVAL_DISTANCE_M}] m and the timeout in (0, \
+         {MAX_EVAL_TIMEOUT_S}] s, got {distance_m} m, {timeout_s} s"
     )]
     EvalSpec {
         /// Distance.
@@ -163,6 +170,53 @@ pub enum ConfigError {
 }
 
 impl ExperimentConfig {
+    /// Where `self` (in a directory) and `wanted` (asked for now) differ, one line per leaf
+    /// field, e.g. `seed: 1 in the directory, 2 asked for`: what a refusal to resume names.
+    pub fn differences(&self, wanted: &Self) -> Vec<String> {
+        fn walk(
+            path: &str,
+            have: &serde_json::Value,
+            want: &serde_json::Value,
+            out: &mut Vec<String>,
+        ) {
+            use serde_json::Value;
+            match (have, want) {
+                (Value::Object(a), Value::Object(b)) => {
+                    let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+                    keys.dedup();
+                    let mut seen = std::collections::BTreeSet::new();
+                    for k in keys {
+                        if !seen.insert(k) {
+                            continue;
+                        }
+                        let sub = if path.is_empty() {
+                            k.clone()
+                        } else {
+                            format!("{path}.{k}")
+                        };
+                        walk(
+                            &sub,
+                            a.get(k).unwrap_or(&Value::Null),
+                            b.get(k).unwrap_or(&Value::Null),
+                            out,
+                        );
+                    }
+                }
+                (a, b) if a != b => {
+                    out.push(format!("{path}: {a} in the directory, {b} asked for"))
+                }
+                _ => {}
+            }
+        }
+        let (Ok(have), Ok(want)) = (serde_json::to_value(self), serde_json::to_value(wanted))
+        else {
+            return vec!["(the configurations cannot be compared)".into()];
+        };
+        let mut out = Vec::new();
+        walk("", &have, &want, &mut out);
+        out
+    }
+
     /// An experiment with the paper's settings for everything not given: population from the
     /// complexity, 1 m or 10 s, simulated ground truth, two retries, no morphology.
     pub fn new(id: impl Into<String>, complexity: f64, evaluations: u64, seed: u64) -> Self {
@@ -225,7 +279,7 @@ impl ExperimentConfig {
                 population,
             });
         }
-        if self.evaluations % population as u64 != 0 {
+        if !self.evaluations.is_multiple_of(population as u64) {
             return Err(ConfigError::BudgetNotMultiple {
                 budget: self.evaluations,
                 population,
@@ -235,7 +289,12 @@ impl ExperimentConfig {
             distance_m,
             timeout_s,
         } = self.evaluation;
-        if !(distance_m.is_finite() && distance_m > 0.0 && timeout_s.is_finite() && timeout_s > 0.0)
+        // Bounded here, where every experiment is checked: the daemon's job deadline and sample
+        // buffer are sized from the timeout, and a walk of hours is no gait evaluation.
+        if !(distance_m > 0.0
+            && distance_m <= MAX_EVAL_DISTANCE_M
+            && timeout_s > 0.0
+            && timeout_s <= MAX_EVAL_TIMEOUT_S)
         {
             return Err(ConfigError::EvalSpec {
                 distance_m,

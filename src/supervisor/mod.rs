@@ -4,6 +4,7 @@
 //! - [`config`]: [`ExperimentConfig`], what decides an experiment's result
 //! - [`journal`]: the experiment directory, the append-only fsync'd journal, sample files,
 //!   `summary.json`
+//! - [`lock`]: which process runs an experiment (refuses a second, tells interrupted ones)
 //! - [`run`]: the [`Evaluator`] and [`Operator`] traits and the [`Supervisor`]
 //! - [`fault`]: [`EvalFault`], why an attempt is invalid
 //! - [`fake`]: a deterministic fake robot for tests and the hidden `dyret __fake-experiment`
@@ -17,6 +18,7 @@ pub mod config;
 pub mod fake;
 pub mod fault;
 pub mod journal;
+pub mod lock;
 pub mod run;
 
 pub use config::{EvalSpec, ExperimentConfig, FallPolicy, PositionSource, RetryPolicy};

@@ -194,8 +194,11 @@ impl Operator for AutomaticOperator {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Status {
-    /// In progress (or interrupted: a process died while it ran).
+    /// In progress.
     Running,
+    /// Was running when its process went away (killed, crashed, the machine stopped); the same
+    /// command resumes it. Never journaled: a listing finds it from the run lock.
+    Interrupted,
     /// Paused by the operator.
     Paused,
     /// Stopped by the operator; resumable.
@@ -223,6 +226,9 @@ pub enum SupervisorError {
     /// A file or journal problem.
     #[error(transparent)]
     Journal(#[from] JournalError),
+    /// Another process runs the experiment.
+    #[error(transparent)]
+    Lock(#[from] super::lock::LockError),
     /// `create` found an experiment already there.
     #[error("{0}: an experiment already exists there")]
     AlreadyExists(PathBuf),
@@ -230,8 +236,17 @@ pub enum SupervisorError {
     #[error("{0}: not an experiment directory (no config.json)")]
     NotAnExperiment(PathBuf),
     /// `open_or_create` found an experiment with another configuration under the same id.
-    #[error("{0}: holds an experiment with a different configuration")]
-    ConfigMismatch(PathBuf),
+    #[error(
+        "{}: holds an experiment of the same id with a different configuration ({}); run the \
+         command that created it to resume it, or give this one another --id",
+        .dir.display(), .differences.join("; ")
+    )]
+    ConfigMismatch {
+        /// The experiment directory.
+        dir: PathBuf,
+        /// What differs (see [`ExperimentConfig::differences`]).
+        differences: Vec<String>,
+    },
     /// The journal's lines contradict each other or the engine.
     #[error("{path}:{line}: journal does not replay: {reason}")]
     Replay {
@@ -611,6 +626,8 @@ pub struct ExperimentView {
 
 /// Runs one experiment. See the module documentation and `docs/journal.md`.
 pub struct Supervisor {
+    /// Held while this supervisor is open: no other process appends to the journal.
+    _lock: super::lock::RunLock,
     dir: ExperimentDir,
     journal: JournalWriter,
     state: RunState,
@@ -675,6 +692,7 @@ impl Supervisor {
     fn init(dir: ExperimentDir, config: ExperimentConfig) -> Result<Self, SupervisorError> {
         let mut state = RunState::new(config.clone())?;
         dir.create_dirs()?;
+        let lock = super::lock::RunLock::acquire(dir.path())?;
         // A journal left by a crash before config.json was written belongs to nothing.
         if dir.journal().exists() {
             truncate_torn(&dir.journal(), 0)?;
@@ -689,6 +707,7 @@ impl Supervisor {
         journal.append(&entry)?;
         apply_or_bug(&mut state, &entry, &dir, 0)?;
         Ok(Self {
+            _lock: lock,
             dir,
             journal,
             state,
@@ -701,6 +720,11 @@ impl Supervisor {
     /// that [`Supervisor::run`] continues without losing or repeating a finished evaluation.
     pub fn resume(dir: &Path) -> Result<Self, SupervisorError> {
         let dir = ExperimentDir::new(dir);
+        if !dir.config().exists() {
+            return Err(SupervisorError::NotAnExperiment(dir.path().to_path_buf()));
+        }
+        // Before the torn line is cut: the holder may be writing it.
+        let lock = super::lock::RunLock::acquire(dir.path())?;
         let (mut state, lines, valid_len, torn) = replay(&dir)?;
         if torn > 0 {
             truncate_torn(&dir.journal(), valid_len)?;
@@ -713,6 +737,7 @@ impl Supervisor {
             apply_or_bug(&mut state, &entry, &dir, lines)?;
         }
         Ok(Self {
+            _lock: lock,
             dir,
             journal,
             state,
@@ -733,7 +758,10 @@ impl Supervisor {
         }
         let existing: ExperimentConfig = read_json(&dir.config())?;
         if existing != config {
-            return Err(SupervisorError::ConfigMismatch(dir.path().to_path_buf()));
+            return Err(SupervisorError::ConfigMismatch {
+                dir: dir.path().to_path_buf(),
+                differences: existing.differences(&config),
+            });
         }
         Self::resume(dir.path())
     }
@@ -1302,7 +1330,11 @@ fn view_of(state: &RunState, dir: &Path, torn_bytes: u64) -> ExperimentView {
 /// reported, not cut off).
 pub fn show_experiment(dir: &Path) -> Result<ExperimentView, SupervisorError> {
     let (state, _, _, torn) = replay(&ExperimentDir::new(dir))?;
-    Ok(view_of(&state, dir, torn))
+    let mut view = view_of(&state, dir, torn);
+    if view.status == Status::Running && super::lock::is_held(dir) == Some(false) {
+        view.status = Status::Interrupted;
+    }
+    Ok(view)
 }
 
 /// One directory of a listing.

@@ -767,10 +767,17 @@ fn damaged_journals_are_typed_errors_and_ids_are_checked() {
     ));
     let mut other = cfg.clone();
     other.seed = 2;
-    assert!(matches!(
-        Supervisor::open_or_create(root, other),
-        Err(SupervisorError::ConfigMismatch(_))
-    ));
+    match Supervisor::open_or_create(root, other) {
+        Err(e @ SupervisorError::ConfigMismatch { .. }) => {
+            let text = e.to_string();
+            assert!(
+                text.contains("seed: 1 in the directory, 2 asked for"),
+                "{text}"
+            );
+            assert!(text.contains("--id"), "{text}");
+        }
+        other => panic!("expected a configuration mismatch, got {other:?}"),
+    }
     assert!(matches!(
         Supervisor::resume(&root.join("nothing")),
         Err(SupervisorError::NotAnExperiment(_))

@@ -5,6 +5,7 @@
 //! bus in tests. A transport has its own clock ([`Transport::now`]): wall time for a serial port,
 //! simulated time for the mock bus, so reply deadlines mean the same thing on both.
 
+#[cfg(feature = "sim")]
 pub mod mock;
 pub mod serial;
 

@@ -299,7 +299,7 @@ impl<'a> Packet<'a> {
             Instruction::SyncWrite => {
                 need(p.len() >= 4)?;
                 let length = u16_at(p, 2);
-                need((p.len() - 4) % (usize::from(length) + 1) == 0)?;
+                need((p.len() - 4).is_multiple_of(usize::from(length) + 1))?;
                 InstructionParams::SyncWrite(SyncWriteEntries {
                     address: u16_at(p, 0),
                     length,
@@ -307,7 +307,7 @@ impl<'a> Packet<'a> {
                 })
             }
             Instruction::BulkRead | Instruction::FastBulkRead => {
-                need(p.len() % 5 == 0)?;
+                need(p.len().is_multiple_of(5))?;
                 InstructionParams::BulkRead {
                     fast: instruction == Instruction::FastBulkRead,
                     entries: BulkReadEntries { rest: p },

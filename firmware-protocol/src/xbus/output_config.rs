@@ -166,7 +166,7 @@ impl OutputConfiguration {
 
     /// Parses the payload of a C0/C1 message.
     pub fn parse(payload: &[u8]) -> Result<Self, OutputConfigError> {
-        if payload.len() % OUTPUT_SETTING_LEN != 0 {
+        if !payload.len().is_multiple_of(OUTPUT_SETTING_LEN) {
             return Err(OutputConfigError::BadLength(payload.len()));
         }
         let mut cfg = Self::new();

@@ -1,6 +1,6 @@
 //! Incremental Xbus stream decoder: bytes arrive in chunks of any size, whole frames come out.
 //!
-//! Resync rules (`reference/xbus.md`): search for the pair `FA FF`; when a candidate frame fails its
+//! Resync rules (see `XBUS.md`): search for the pair `FA FF`; when a candidate frame fails its
 //! checksum, drop only the preamble byte and rescan from the next byte, because a real frame may start
 //! inside the rejected one; a candidate announcing more than the length cap is rejected at once, so a false
 //! preamble never makes the reader wait for more than one capped frame of garbage. Partial frames are kept

@@ -1,5 +1,5 @@
 //! An emulated Xsens MTi-30 AHRS on its own serial line, byte-exact Xbus (see
-//! `../shared/reference/xbus.md` and `firmware-protocol/XBUS.md`).
+//! `firmware-protocol/XBUS.md` and `docs/imu.md`).
 //!
 //! [`EmulatedMti`] is a self-contained state machine: the line feeds it the host's bytes with
 //! [`EmulatedMti::on_bytes`], and [`EmulatedMti::poll`] lets it put everything it sends up to `now`
@@ -661,7 +661,7 @@ impl EmulatedMti {
         for s in self.output.settings() {
             let due = match s.rate {
                 OutputRate::EveryPacket => true,
-                OutputRate::Hz(_) => period_ticks(s.rate).is_some_and(|p| tick % p == 0),
+                OutputRate::Hz(_) => period_ticks(s.rate).is_some_and(|p| tick.is_multiple_of(p)),
             };
             if !due {
                 continue;
@@ -905,7 +905,7 @@ pub fn applied_rate_hz(hz: u16, base: u16) -> u16 {
     }
     let mut best = 1u16;
     for k in 1..=base {
-        if base % k != 0 {
+        if !base.is_multiple_of(k) {
             continue;
         }
         let r = base / k;

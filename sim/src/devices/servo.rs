@@ -1,6 +1,6 @@
 //! An emulated MX-64(2.0) / MX-106(2.0): the full control table with its rules, on one plant joint.
 //!
-//! Rules (ROBOTIS e-manual, `shared/reference/dynamixel.md`): EEPROM (< 64) locked while torque is
+//! Rules (the ROBOTIS e-manual of the MX-64/MX-106 with Protocol 2.0): EEPROM (< 64) locked while torque is
 //! on; read-only items; raw ranges and the configured limits (position, velocity, current, PWM)
 //! give Data Range Error; partial items Data Length Error; Hardware Error Status latched with the
 //! alert bit; the Shutdown bits turn torque off (overheating, input voltage, overload) until a
@@ -130,6 +130,7 @@ impl EmulatedServo {
     /// Sets the reported firmware version.
     pub fn with_firmware_version(mut self, version: u8) -> Self {
         self.firmware_version = version;
+        self.mem.set(&mx::FIRMWARE_VERSION, i64::from(version));
         self
     }
 
@@ -176,6 +177,11 @@ impl EmulatedServo {
                     a += 1;
                 }
             }
+        }
+        if from <= mx::FIRMWARE_VERSION.address && to > mx::FIRMWARE_VERSION.address {
+            // Read-only, no table default: the servo's own firmware, as Ping reports it.
+            self.mem
+                .set(&mx::FIRMWARE_VERSION, i64::from(self.firmware_version));
         }
         if from <= mx::GOAL_PWM.address && to > mx::GOAL_CURRENT.address {
             // Goals without a table default start at the limits (goal position: at power-up).
