@@ -8,4 +8,5 @@
 
 pub mod control_table;
 pub mod dynamixel;
+pub mod dyret;
 pub mod xbus;

@@ -7,8 +7,8 @@
 
 use std::time::Duration;
 
-/// Number of servo joints on DyRET (4 legs × coxa, femur, tibia; leg order FL, FR, BR, BL).
-pub const JOINTS: usize = 12;
+/// Servo joints (DyRET's joint count).
+pub use dyret_firmware_protocol::dyret::JOINT_COUNT as JOINTS;
 /// Number of linear actuators (per leg: femur, tibia; leg order FL, FR, BR, BL).
 pub const ACTUATORS: usize = 8;
 
@@ -126,29 +126,22 @@ pub const MX64_MAX_SPEED_RAD_S: f64 = 63.0 * std::f64::consts::TAU / 60.0;
 pub const MX106_MAX_SPEED_RAD_S: f64 = 55.0 * std::f64::consts::TAU / 60.0;
 
 /// Whether joint `joint` (0..12) is a coxa joint (MX-64) rather than femur/tibia (MX-106).
-pub fn is_coxa(joint: usize) -> bool {
-    joint.is_multiple_of(3)
-}
+pub use dyret_firmware_protocol::dyret::is_coxa;
 
 /// Linear actuator travel speed, mm/s (brushed DC motor on a threaded rod).
 ///
 /// About 1 mm/s: the full tibia travel takes ~95 s, in line with the original host waiting up to
 /// 90 s for a length change to settle (the URDF's 0.45 mm/s for the tibia is a Gazebo limit).
-pub const ACTUATOR_SPEED_MM_S: f64 = 1.0;
+pub use dyret_firmware_protocol::dyret::ACTUATOR_SPEED_MM_S;
 /// Actuator position dead-band, mm (the board's proportional controller stops inside it).
 pub const ACTUATOR_DEADBAND_MM: f64 = 0.25;
-/// Travel of the femur actuators, mm.
-pub const FEMUR_TRAVEL_MM: f64 = 50.0;
-/// Travel of the tibia actuators, mm.
-pub const TIBIA_TRAVEL_MM: f64 = 95.0;
+/// Travel of the tibia actuators, mm (the longest; the board's factory limit).
+pub use dyret_firmware_protocol::control_table::actuator_board::TIBIA_STROKE_MM as TIBIA_TRAVEL_MM;
 
-/// The travel of actuator `channel`: even channels are femurs, odd ones tibias.
+/// The travel of actuator `channel` (0–7; even channels are femurs, odd ones tibias), mm.
 pub fn actuator_travel_mm(channel: usize) -> f64 {
-    if channel.is_multiple_of(2) {
-        FEMUR_TRAVEL_MM
-    } else {
-        TIBIA_TRAVEL_MM
-    }
+    dyret_firmware_protocol::control_table::actuator_board::Channel::from_index(channel)
+        .map_or(0.0, |c| c.stroke_mm())
 }
 
 /// First-order thermal model of a servo motor: copper losses heat it, the case cools it.

@@ -9,11 +9,9 @@ use std::any::Any;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
-use dyret_firmware_protocol::control_table::actuator_board;
-
 use crate::bus::{BusConfig, BusStats, DxlBus};
 use crate::clock::SimTime;
-use crate::devices::{Ctx, DxlDevice, EmulatedActuatorBoard, EmulatedServo, ServoModel};
+use crate::devices::{Ctx, DxlDevice, EmulatedActuatorBoard, EmulatedServo};
 use crate::faults::{Fault, FaultError};
 use crate::line_device::LineDevice;
 use crate::plant::{
@@ -203,7 +201,7 @@ impl std::fmt::Debug for SimRobot {
 }
 
 /// ID of the actuator board on the standard robot.
-pub const BOARD_ID: u8 = actuator_board::DEFAULT_ID;
+pub const BOARD_ID: u8 = dyret_firmware_protocol::dyret::BOARD_ID;
 
 impl SimRobot {
     /// A robot with `plant` and nothing on its lines yet.
@@ -240,12 +238,9 @@ impl SimRobot {
     pub fn dyret_with<P: Plant + 'static>(plant: P, config: SimConfig) -> Self {
         let robot = Self::new(plant, config);
         for joint in 0..JOINTS {
-            let model = if crate::plant::is_coxa(joint) {
-                ServoModel::Mx64
-            } else {
-                ServoModel::Mx106
-            };
-            let servo = EmulatedServo::new(model, joint as u8, joint).with_baud_code(3);
+            let model = dyret_firmware_protocol::dyret::servo_model(joint);
+            let servo = EmulatedServo::new(model, joint as u8, joint)
+                .with_baud_code(dyret_firmware_protocol::dyret::SERVO_BAUD_CODE);
             robot.add_device(Box::new(servo));
         }
         robot.add_device(Box::new(EmulatedActuatorBoard::new(BOARD_ID)));

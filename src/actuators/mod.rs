@@ -73,27 +73,12 @@ impl std::fmt::Display for ChannelSet {
                 f.write_str(", ")?;
             }
             first = false;
-            write!(f, "{}", channel_name(c))?;
+            write!(f, "{}", c.name())?;
         }
         if first {
             f.write_str("none")?;
         }
         Ok(())
-    }
-}
-
-/// A short name: `fl_femur`, `fl_tibia`, … `bl_tibia`.
-#[must_use]
-pub const fn channel_name(channel: Channel) -> &'static str {
-    match channel {
-        Channel::FlFemur => "fl_femur",
-        Channel::FlTibia => "fl_tibia",
-        Channel::FrFemur => "fr_femur",
-        Channel::FrTibia => "fr_tibia",
-        Channel::BrFemur => "br_femur",
-        Channel::BrTibia => "br_tibia",
-        Channel::BlFemur => "bl_femur",
-        Channel::BlTibia => "bl_tibia",
     }
 }
 
@@ -112,7 +97,7 @@ pub enum ActuatorError {
         model_number: u16,
     },
     /// A goal length outside the channel's Min/Max Length Limit (nothing was sent).
-    #[error("{}: {length_mm} mm outside {min_mm}..={max_mm} mm", channel_name(*channel))]
+    #[error("{}: {length_mm} mm outside {min_mm}..={max_mm} mm", channel.name())]
     OutOfLimits {
         /// The channel.
         channel: Channel,
@@ -266,7 +251,7 @@ impl ActuatorBoard {
         Self {
             id,
             min_raw: [0; CHANNELS],
-            max_raw: Channel::ALL.map(|c| if c.index() % 2 == 0 { 5000 } else { 9500 }),
+            max_raw: Channel::ALL.map(|c| (c.stroke_mm() * 100.0) as i16),
         }
     }
 

@@ -4,7 +4,7 @@ use std::io::Write;
 use std::time::Duration;
 
 use anyhow::Context;
-use dyret::actuators::{channel_name, ActuatorBoard};
+use dyret::actuators::ActuatorBoard;
 use dyret::dynamixel::{
     BusConfig, BusError, DeviceModel, DynamixelBus, PingInfo, RetryPolicy, MAX_DEVICE_ID,
 };
@@ -179,7 +179,7 @@ fn describe<T: Transport>(
                     .iter()
                     .map(|st| st.map_or("undefined", |st| st.name()))
                     .collect(),
-                homed: s.homed.iter().map(channel_name).collect(),
+                homed: s.homed.iter().map(|c| c.name()).collect(),
                 hardware_error: s.hardware_error,
                 voltage_v: s.input_voltage_v,
                 temperature_c: s.temperature_c,

@@ -37,8 +37,8 @@ pub const IMU_BAUD_RATES: [u32; 6] = [115_200, 230_400, 460_800, 921_600, 2_000_
 /// chosen output rate fits the baud rate.
 pub const IMU_FRAME_BYTES: u32 = 73;
 
-/// Number of servos (joints) on DyRET.
-pub const SERVO_COUNT: usize = 12;
+/// Servos on the bus (one per joint).
+pub const SERVO_COUNT: usize = crate::robot::JOINT_COUNT;
 
 /// Highest usable Dynamixel ID (253 is reserved, 254 is broadcast).
 pub const MAX_DYNAMIXEL_ID: u8 = 252;

@@ -200,13 +200,7 @@ impl SimEvaluator {
         let comm = |e: ActuatorError| EvalFault::CommFailure {
             detail: format!("actuator board: {e}"),
         };
-        let lengths = std::array::from_fn(|c| {
-            if c % 2 == 0 {
-                ext.femur_mm
-            } else {
-                ext.tibia_mm
-            }
-        });
+        let lengths = ext.channel_lengths_mm();
         self.board
             .set_lengths_mm(&mut self.tick.bus, &lengths)
             .map_err(comm)?;

@@ -133,16 +133,9 @@ impl DaemonEvaluator {
 impl Evaluator for DaemonEvaluator {
     fn prepare(&mut self, genotype: &[f64], _spec: &EvalSpec) -> Result<(), EvalFault> {
         let gait = self.gait_of(genotype)?;
-        let lengths_mm = self.morphology.then(|| {
-            let ext = gait.extensions();
-            std::array::from_fn(|c| {
-                if c % 2 == 0 {
-                    ext.femur_mm
-                } else {
-                    ext.tibia_mm
-                }
-            })
-        });
+        let lengths_mm = self
+            .morphology
+            .then(|| gait.extensions().channel_lengths_mm());
         self.job(|done| Command::PrepareEvaluation {
             gait: Box::new(gait),
             lengths_mm,

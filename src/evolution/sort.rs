@@ -4,6 +4,12 @@
 //! [`non_dominated_sort_2d`] the O(N log N) sweep for two objectives (Jensen 2003 style). Every front
 //! lists its members' indices in ascending order, so callers are deterministic whichever sort ran.
 
+/// Whether `a` weakly dominates `b` (objectives maximised): no worse in any objective. Equal
+/// points weakly dominate each other.
+pub fn weakly_dominates(a: &[f64], b: &[f64]) -> bool {
+    a.iter().zip(b).all(|(x, y)| x >= y)
+}
+
 /// Whether `a` Pareto-dominates `b` when every objective is maximised: `a` is no worse in all
 /// objectives and strictly better in at least one. Identical points do not dominate each other.
 ///
@@ -177,6 +183,10 @@ mod tests {
         assert!(!dominates(&[0.0, 1.0], &[1.0, 1.0]));
         assert!(!dominates(&[1.0, 0.0], &[0.0, 1.0]));
         assert!(!dominates(&[1.0, 1.0], &[1.0, 1.0]));
+        // Weak dominance: equal points count.
+        assert!(weakly_dominates(&[1.0, 1.0], &[1.0, 1.0]));
+        assert!(weakly_dominates(&[1.0, 1.0], &[0.0, 1.0]));
+        assert!(!weakly_dominates(&[1.0, 0.0], &[0.0, 1.0]));
     }
 
     #[test]

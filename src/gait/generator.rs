@@ -14,8 +14,8 @@ use super::trajectory::{wrap_unit, Trajectory};
 use super::wag::Wag;
 use super::Leg;
 
-/// Number of joints: 4 legs × (coxa, femur, tibia).
-pub const JOINTS: usize = 12;
+/// Joints a gait drives (DyRET's joint count).
+pub const JOINTS: usize = crate::robot::JOINT_COUNT;
 /// Neutral foot position sideways, outward of the coxa axis, mm.
 pub const FOOT_OUTWARD_MM: f64 = 80.0;
 /// Extra backward shift of the rear legs' neutral foot, mm.

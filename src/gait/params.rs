@@ -6,6 +6,8 @@
 
 use core::f64::consts::FRAC_PI_2;
 
+use dyret_firmware_protocol::control_table::actuator_board::{Channel, Segment, CHANNELS};
+
 use super::GaitError;
 
 /// Number of gait genes (11 spline + wag phase + 2 wag amplitudes + lift duration + frequency).
@@ -241,6 +243,15 @@ pub struct LegExtensions {
 }
 
 impl LegExtensions {
+    /// The length of each actuator channel (board order: femur, tibia of FL, FR, BR, BL), mm.
+    #[must_use]
+    pub fn channel_lengths_mm(&self) -> [f64; CHANNELS] {
+        Channel::ALL.map(|c| match c.segment() {
+            Segment::Femur => self.femur_mm,
+            Segment::Tibia => self.tibia_mm,
+        })
+    }
+
     /// Checked extensions: each finite and within the actuator's range.
     pub fn new(femur_mm: f64, tibia_mm: f64) -> Result<LegExtensions, GaitError> {
         for (spec, v) in MORPHOLOGY_PARAMS.iter().zip([femur_mm, tibia_mm]) {

@@ -706,15 +706,7 @@ pub fn check_fits(cfg: &OutputConfiguration, baud_bps: u32) -> Result<(), ImuErr
     Ok(())
 }
 
-/// The Xbus code of a baud rate.
+/// The Xbus code of a baud rate ([`BaudRate::from_bits_per_s`]).
 pub fn baud_code(baud_bps: u32) -> Option<BaudRate> {
-    Some(match baud_bps {
-        115_200 => BaudRate::B115200,
-        230_400 => BaudRate::B230400,
-        460_800 => BaudRate::B460800,
-        921_600 => BaudRate::B921600,
-        2_000_000 => BaudRate::B2000000,
-        4_000_000 => BaudRate::B4000000,
-        _ => return None,
-    })
+    BaudRate::from_bits_per_s(baud_bps)
 }

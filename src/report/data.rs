@@ -3,6 +3,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use crate::evolution::sort::weakly_dominates;
 use crate::evolution::{hypervolume_2d_max, Nsga2, PAPER_REFERENCE};
 use crate::supervisor::journal::{read_journal, read_json, ExperimentDir, Stage, CONFIG_FILE};
 use crate::supervisor::{Entry, ExperimentConfig, OperatorAction, Summary, SupervisorError};
@@ -41,16 +42,12 @@ pub struct ExperimentData {
     pub front: Vec<[f64; 2]>,
 }
 
-fn dominates_or_equals(a: &[f64; 2], b: &[f64; 2]) -> bool {
-    a[0] >= b[0] && a[1] >= b[1]
-}
-
 /// Adds `p` to the non-dominated set `front`.
 fn add_to_front(front: &mut Vec<[f64; 2]>, p: [f64; 2]) {
-    if front.iter().any(|q| dominates_or_equals(q, &p)) {
+    if front.iter().any(|q| weakly_dominates(q, &p)) {
         return;
     }
-    front.retain(|q| !dominates_or_equals(&p, q));
+    front.retain(|q| !weakly_dominates(&p, q));
     front.push(p);
 }
 

@@ -39,11 +39,10 @@ pub const MAX_TICKS: i32 = 4095;
 /// The raw reading at 0 rad in the original robot's convention (no offset).
 pub const NOMINAL_ZERO_TICKS: i32 = 2048;
 
-/// Physical stroke of the femur actuators, mm.
-pub const FEMUR_STROKE_MM: f64 = 50.0;
-
-/// Physical stroke of the tibia actuators, mm.
-pub const TIBIA_STROKE_MM: f64 = 95.0;
+/// Physical strokes of the femur and tibia actuators, mm (the board's factory limits).
+pub use dyret_firmware_protocol::control_table::actuator_board::{
+    FEMUR_STROKE_MM, TIBIA_STROKE_MM,
+};
 
 /// A servo position in raw ticks (0.088° each).
 #[derive(
@@ -345,31 +344,6 @@ pub struct Calibration {
     geometry: Geometry,
 }
 
-/// The name of actuator channel `channel` in the file: `fl_femur` … `bl_tibia`.
-#[must_use]
-pub fn channel_name(channel: Channel) -> &'static str {
-    match channel {
-        Channel::FlFemur => "fl_femur",
-        Channel::FlTibia => "fl_tibia",
-        Channel::FrFemur => "fr_femur",
-        Channel::FrTibia => "fr_tibia",
-        Channel::BrFemur => "br_femur",
-        Channel::BrTibia => "br_tibia",
-        Channel::BlFemur => "bl_femur",
-        Channel::BlTibia => "bl_tibia",
-    }
-}
-
-/// The physical stroke of a channel, mm.
-#[must_use]
-pub fn channel_stroke_mm(channel: Channel) -> f64 {
-    if channel.index().is_multiple_of(2) {
-        FEMUR_STROKE_MM
-    } else {
-        TIBIA_STROKE_MM
-    }
-}
-
 /// Ticks of angle `rad` for a joint with `zero` and `direction`, unclamped; `None` if not finite or
 /// too large for i32.
 fn raw_ticks(zero: i32, direction: Direction, rad: f64) -> Option<i32> {
@@ -405,10 +379,10 @@ impl Calibration {
             actuators: std::array::from_fn(|c| {
                 let channel = Channel::ALL[c];
                 ActuatorCalibration {
-                    name: channel_name(channel).to_owned(),
+                    name: channel.name().to_owned(),
                     limits_mm: Limits {
                         lower: 0.0,
-                        upper: channel_stroke_mm(channel),
+                        upper: channel.stroke_mm(),
                     },
                 }
             }),
@@ -838,7 +812,7 @@ fn validate(data: &CalibrationFile) -> Vec<FieldProblem> {
     }
     for (i, (a, channel)) in data.actuators.iter().zip(Channel::ALL).enumerate() {
         let at = |field: &str| format!("actuators[{i}].{field}");
-        let expected = channel_name(channel);
+        let expected = channel.name();
         if a.name != expected {
             add(
                 at("name"),
@@ -848,7 +822,7 @@ fn validate(data: &CalibrationFile) -> Vec<FieldProblem> {
                 ),
             );
         }
-        let stroke = channel_stroke_mm(channel);
+        let stroke = channel.stroke_mm();
         let l = a.limits_mm;
         let mut ok = true;
         for (name, v) in [("lower", l.lower), ("upper", l.upper)] {

@@ -10,15 +10,9 @@ pub use calibration::{Calibration, CalibrationError, ConversionError, Goal, Leng
 
 use std::fmt;
 
-/// Number of servo joints.
-pub const JOINT_COUNT: usize = 12;
-
-/// The actuator board's ID on the servo bus (its factory default).
-pub const BOARD_ID: u8 = dyret_firmware_protocol::control_table::actuator_board::DEFAULT_ID;
-
-/// How fast DyRET's linear actuators change a leg's length, mm/s (about; the full 95 mm tibia
-/// stroke takes about 95 s).
-pub const ACTUATOR_SPEED_MM_S: f64 = 1.0;
+/// DyRET's wiring facts, written once for the daemon and the simulator: the number of servo
+/// joints, the actuator board's ID, the actuators' speed.
+pub use dyret_firmware_protocol::dyret::{ACTUATOR_SPEED_MM_S, BOARD_ID, JOINT_COUNT};
 
 /// The legs, in the robot's order (shared with the gait).
 pub use crate::gait::Leg;

@@ -508,7 +508,11 @@ impl RunState {
         let front: Vec<SummaryMember> = self
             .kept
             .iter()
-            .filter(|(_, o)| !points.iter().any(|p| dominates(p, o)))
+            .filter(|(_, o)| {
+                !points
+                    .iter()
+                    .any(|p| crate::evolution::sort::dominates(p, o))
+            })
             .map(|(g, o)| member(g, o))
             .collect();
         let hv = hypervolume_2d_max(&points, PAPER_REFERENCE).unwrap_or(0.0);
@@ -546,10 +550,6 @@ impl RunState {
             faults: self.faults,
         }
     }
-}
-
-fn dominates(a: &[f64; 2], b: &[f64; 2]) -> bool {
-    a[0] >= b[0] && a[1] >= b[1] && (a[0] > b[0] || a[1] > b[1])
 }
 
 fn member(genotype: &[f64], objectives: &[f64]) -> SummaryMember {

@@ -39,6 +39,20 @@ pub enum Channel {
 /// Number of channels.
 pub const CHANNELS: usize = 8;
 
+/// Stroke of a femur actuator (even channels), mm: the factory Max Length Limit.
+pub const FEMUR_STROKE_MM: f64 = 50.0;
+/// Stroke of a tibia actuator (odd channels), mm: the factory Max Length Limit.
+pub const TIBIA_STROKE_MM: f64 = 95.0;
+
+/// Which segment of a leg a channel lengthens.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Segment {
+    /// The upper leg (even channels).
+    Femur,
+    /// The lower leg (odd channels).
+    Tibia,
+}
+
 impl Channel {
     /// All channels in array order.
     pub const ALL: [Channel; CHANNELS] = [
@@ -56,6 +70,50 @@ impl Channel {
     #[must_use]
     pub const fn index(self) -> usize {
         self as usize
+    }
+
+    /// The segment this channel lengthens: even channels are femurs, odd ones tibias.
+    #[must_use]
+    pub const fn segment(self) -> Segment {
+        if (self as u8).is_multiple_of(2) {
+            Segment::Femur
+        } else {
+            Segment::Tibia
+        }
+    }
+
+    /// The channel at `index` 0–7.
+    #[must_use]
+    pub const fn from_index(index: usize) -> Option<Self> {
+        if index < CHANNELS {
+            Some(Self::ALL[index])
+        } else {
+            None
+        }
+    }
+
+    /// The actuator's full stroke, mm ([`FEMUR_STROKE_MM`] or [`TIBIA_STROKE_MM`]).
+    #[must_use]
+    pub const fn stroke_mm(self) -> f64 {
+        match self.segment() {
+            Segment::Femur => FEMUR_STROKE_MM,
+            Segment::Tibia => TIBIA_STROKE_MM,
+        }
+    }
+
+    /// Short name: `fl_femur`, `fl_tibia`, … `bl_tibia` (calibration files, logs).
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::FlFemur => "fl_femur",
+            Self::FlTibia => "fl_tibia",
+            Self::FrFemur => "fr_femur",
+            Self::FrTibia => "fr_tibia",
+            Self::BrFemur => "br_femur",
+            Self::BrTibia => "br_tibia",
+            Self::BlFemur => "bl_femur",
+            Self::BlTibia => "bl_tibia",
+        }
     }
 
     /// Bit of this channel in Homing Command and Homed.
@@ -1069,5 +1127,13 @@ mod tests {
         assert_eq!(max(Channel::BlTibia), Some(9500));
         assert_eq!(Channel::BlTibia.address(GOAL_LENGTH, 2), 94);
         assert_eq!(Channel::FrTibia.bit(), 0b1000);
+        // The stroke facts are the factory Max Length Limits, for every channel.
+        for c in Channel::ALL {
+            assert_eq!(max(c), Some((c.stroke_mm() * 100.0) as i64), "{}", c.name());
+            let femur = c.name().ends_with("femur");
+            assert_eq!(c.segment() == Segment::Femur, femur, "{}", c.name());
+            assert_eq!(Channel::from_index(c.index()), Some(c));
+        }
+        assert_eq!(Channel::from_index(CHANNELS), None);
     }
 }

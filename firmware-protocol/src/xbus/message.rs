@@ -100,6 +100,20 @@ code_enum! {
 }
 
 impl BaudRate {
+    /// The code of a rate in bits per second (current firmware's codes), `None` if the MTi has
+    /// no such rate.
+    pub fn from_bits_per_s(bps: u32) -> Option<Self> {
+        Some(match bps {
+            115_200 => Self::B115200,
+            230_400 => Self::B230400,
+            460_800 => Self::B460800,
+            921_600 => Self::B921600,
+            2_000_000 => Self::B2000000,
+            4_000_000 => Self::B4000000,
+            _ => return None,
+        })
+    }
+
     /// Bits per second, `None` for unknown codes.
     pub fn bits_per_s(self) -> Option<u32> {
         Some(match self {

@@ -268,7 +268,7 @@ impl std::fmt::Debug for EmulatedMti {
 impl EmulatedMti {
     /// A device powered up at `now`.
     pub fn new(cfg: MtiConfig, now: SimTime) -> Self {
-        let stored_baud = baud_code(cfg.baud_bps).unwrap_or(BaudRate::B115200);
+        let stored_baud = BaudRate::from_bits_per_s(cfg.baud_bps).unwrap_or(BaudRate::B115200);
         let output = apply_output_limits(&cfg.output);
         let rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let mut dev = Self {
@@ -945,18 +945,6 @@ fn period_ticks(rate: OutputRate) -> Option<u64> {
         OutputRate::Hz(hz) if hz > 0 => Some(TICKS_PER_S / u64::from(hz)),
         _ => None,
     }
-}
-
-fn baud_code(bps: u32) -> Option<BaudRate> {
-    Some(match bps {
-        115_200 => BaudRate::B115200,
-        230_400 => BaudRate::B230400,
-        460_800 => BaudRate::B460800,
-        921_600 => BaudRate::B921600,
-        2_000_000 => BaudRate::B2000000,
-        4_000_000 => BaudRate::B4000000,
-        _ => return None,
-    })
 }
 
 // --- quaternions (w, x, y, z), Hamilton product ---
