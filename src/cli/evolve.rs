@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context as _};
 use dyret::config::DaemonConfig;
 use dyret::daemon::api::{ErrorKind, Event, Prompt, PromptKind, Request, Response};
-use dyret::daemon::client::{Client, ClientError};
+use dyret::daemon::client::{Client, ClientError, ConnectProblem};
 use dyret::evolution::PAPER_REFERENCE;
 use dyret::supervisor::{
     list_experiments, show_experiment, ExperimentConfig, ExperimentView, OperatorAction,
@@ -521,7 +521,10 @@ fn run_socket(args: &EvolveArgs) -> anyhow::Result<()> {
     // The settings are checked before anything is asked of the daemon.
     build_config(args, "robot", "dyret evolve --socket")?;
     let mut client = Client::connect(&socket).map_err(|e| match e {
-        ClientError::Connect { .. } => anyhow::Error::new(e).context(
+        ClientError::Connect {
+            problem: ConnectProblem::Missing { .. } | ConnectProblem::Refused { .. },
+            ..
+        } if cfg!(feature = "sim") => anyhow::Error::new(e).context(
             "no daemon to run the experiment on; to evolve on the simulated robot in this \
              process instead, add --sim",
         ),

@@ -109,9 +109,13 @@ impl std::fmt::Display for ConnectProblem {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         const SYSTEMCTL: &str = "start it with `sudo systemctl start dyret` (its log: \
                                  `journalctl -u dyret -b`)";
-        const BY_HAND: &str = "start one on it with `dyret daemon --sim --socket` and this path \
-                               (the simulated robot), or point --socket or DYRET_SOCKET at the \
-                               socket of a running daemon";
+        const BY_HAND: &str = if cfg!(feature = "sim") {
+            "start one on it with `dyret daemon --sim --socket` and this path (the simulated \
+             robot), or point --socket or DYRET_SOCKET at the socket of a running daemon"
+        } else {
+            "start the daemon with `--socket` and this path, or point --socket or DYRET_SOCKET \
+             at the socket of a running daemon"
+        };
         match self {
             Self::Missing { system: true } => write!(f, "no socket there: the daemon is not running; {SYSTEMCTL}"),
             Self::Missing { system: false } => write!(f, "no socket there: no daemon runs with this socket; {BY_HAND}"),

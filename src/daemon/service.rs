@@ -247,7 +247,9 @@ impl DaemonService {
                 SupervisorError::ConfigMismatch { .. } | SupervisorError::Config(_) => {
                     bad(e.to_string())
                 }
-                SupervisorError::Lock(_) => ApiError::new(ErrorKind::NotAllowed, e.to_string()),
+                SupervisorError::Lock(crate::supervisor::lock::LockError::Busy(_)) => {
+                    ApiError::new(ErrorKind::NotAllowed, e.to_string())
+                }
                 e => ApiError::new(ErrorKind::Failed, e.to_string()),
             })?;
         let view = Arc::new(Mutex::new(supervisor.view()));

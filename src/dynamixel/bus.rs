@@ -445,6 +445,8 @@ impl<T: Transport> DynamixelBus<T> {
     /// # Errors
     /// The transport failed.
     pub fn wait_sent(&mut self) -> Result<(), BusError> {
+        // Out of this machine's output queue first (a serial port's write returns once queued).
+        self.transport.drain()?;
         // A few µs past the last stop bit, for the device to take the packet in.
         let until = self.sent_until + Duration::from_micros(10);
         let mut scratch = [0u8; 64];

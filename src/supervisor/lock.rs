@@ -52,11 +52,19 @@ impl RunLock {
             .write(true)
             .open(&path)
             .map_err(io)?;
-        match file.try_lock() {
-            Ok(()) => Ok(Self { _file: file }),
-            Err(TryLockError::WouldBlock) => Err(LockError::Busy(dir.to_path_buf())),
-            Err(TryLockError::Error(e)) => Err(io(e).into()),
+        // A listing (`is_held`) holds a shared lock for a moment: retry briefly before calling
+        // the experiment busy.
+        for attempt in 0..20 {
+            match file.try_lock() {
+                Ok(()) => return Ok(Self { _file: file }),
+                Err(TryLockError::WouldBlock) if attempt < 19 => {
+                    std::thread::sleep(std::time::Duration::from_millis(5));
+                }
+                Err(TryLockError::WouldBlock) => break,
+                Err(TryLockError::Error(e)) => return Err(io(e).into()),
+            }
         }
+        Err(LockError::Busy(dir.to_path_buf()))
     }
 }
 

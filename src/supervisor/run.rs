@@ -693,6 +693,10 @@ impl Supervisor {
         let mut state = RunState::new(config.clone())?;
         dir.create_dirs()?;
         let lock = super::lock::RunLock::acquire(dir.path())?;
+        // Another process may have created it between the caller's check and the lock.
+        if dir.config().exists() {
+            return Err(SupervisorError::AlreadyExists(dir.path().to_path_buf()));
+        }
         // A journal left by a crash before config.json was written belongs to nothing.
         if dir.journal().exists() {
             truncate_torn(&dir.journal(), 0)?;

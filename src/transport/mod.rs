@@ -21,6 +21,13 @@ pub trait Transport {
     /// Returns the number of bytes read; `Ok(0)` means the timeout passed with nothing received.
     fn read(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, TransportError>;
 
+    /// Waits until every byte written has left this machine (a serial port: `tcdrain`; its USB
+    /// adapter then holds them for at most its latency timer). Transports without an output
+    /// queue of their own have nothing to wait for.
+    fn drain(&mut self) -> Result<(), TransportError> {
+        Ok(())
+    }
+
     /// Discard every byte received but not yet read (late replies of an earlier transaction).
     fn clear_input(&mut self) -> Result<(), TransportError>;
 

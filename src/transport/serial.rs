@@ -139,6 +139,13 @@ impl Transport for SerialTransport {
         }
     }
 
+    fn drain(&mut self) -> Result<(), TransportError> {
+        self.port
+            .set_timeout(WRITE_TIMEOUT)
+            .map_err(|e| open_error(&self.device, e))?;
+        self.port.flush().map_err(|e| self.io_error(e))
+    }
+
     fn clear_input(&mut self) -> Result<(), TransportError> {
         self.port
             .clear(ClearBuffer::Input)
