@@ -15,8 +15,14 @@ fn main() {
     println!("cargo:rerun-if-changed=build.rs");
     if let Some(git_dir) = output("git", &["rev-parse", "--git-dir"]) {
         println!("cargo:rerun-if-changed={git_dir}/HEAD");
+        // A loose branch ref moves with each commit; a packed one (or a worktree's, which lives
+        // in the common directory) is not a file here, and naming a missing file would re-run
+        // this script on every build.
         if let Some(head_ref) = output("git", &["symbolic-ref", "-q", "HEAD"]) {
-            println!("cargo:rerun-if-changed={git_dir}/{head_ref}");
+            let path = format!("{git_dir}/{head_ref}");
+            if std::path::Path::new(&path).is_file() {
+                println!("cargo:rerun-if-changed={path}");
+            }
         }
     }
     let commit = output("git", &["rev-parse", "--short=12", "HEAD"])
