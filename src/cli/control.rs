@@ -227,7 +227,8 @@ pub fn run_events(args: &EventsArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn state_name<T: serde::Serialize + std::fmt::Debug>(value: &T) -> String {
+/// A serde enum's name as its JSON says it (`running`, `sim_ground_truth`), for people.
+pub(super) fn state_name<T: serde::Serialize + std::fmt::Debug>(value: &T) -> String {
     serde_json::to_value(value)
         .ok()
         .and_then(|v| v.as_str().map(str::to_owned))

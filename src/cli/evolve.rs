@@ -287,7 +287,7 @@ pub fn run_list(args: &ExperimentsArgs) -> anyhow::Result<()> {
 
 /// The status as the listing and `experiment show` print it.
 fn status_name(status: Status) -> String {
-    status_name_of(&status)
+    super::control::state_name(&status)
 }
 
 /// Runs `dyret experiment …`.
@@ -342,7 +342,7 @@ fn print_view(v: &ExperimentView) {
             .map_or_else(|e| format!("({e})"), |p| p.to_string()),
         c.seed,
         if c.morphology { ", morphology" } else { "" },
-        status_name_of(&c.position_source),
+        super::control::state_name(&c.position_source),
     );
     println!(
         "attempts:    {} ({}, {})",
@@ -358,13 +358,6 @@ fn print_view(v: &ExperimentView) {
     }
     print_front(v.hypervolume, PAPER_REFERENCE, &v.pareto_front);
     println!("(--json for everything)");
-}
-
-fn status_name_of<T: serde::Serialize + std::fmt::Debug>(value: &T) -> String {
-    serde_json::to_value(value)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_owned))
-        .unwrap_or_else(|| format!("{value:?}"))
 }
 
 /// The key that answers `action` at a prompt (Enter: the empty line).
