@@ -14,5 +14,7 @@ pub mod gait;
 pub mod imu;
 pub mod report;
 pub mod robot;
+#[cfg(feature = "sim")]
+pub mod simulation;
 pub mod supervisor;
 pub mod transport;

@@ -1,4 +1,5 @@
-//! A steady-state control tick on the simulated robot allocates nothing: the whole stack — the
+//! The I/O of a steady-state control tick on the simulated robot allocates nothing: sensing
+//! (one Sync Read, the IMU samples), the gait's targets and the Sync Write of the goals — the
 //! tick, the bus client, the IMU driver and the simulator behind them — counted by a wrapping
 //! global allocator.
 
@@ -6,9 +7,9 @@ mod common;
 
 use std::time::Duration;
 
-use dyret::control::{Clock, ControlTick, SafetyLimits, SimClock};
+use dyret::control::{Clock, ControlTick, Sensed, SimClock};
 use dyret::dynamixel::{BusConfig, DynamixelBus};
-use dyret::gait::{Complexity, Gait, Genotype, LegExtensions};
+use dyret::gait::{Complexity, Gait, Genotype, JointTargets, LegExtensions};
 use dyret::imu::{Mti30, MtiOptions};
 use dyret::robot::Calibration;
 use dyret::supervisor::SampleRecord;
@@ -42,19 +43,26 @@ fn a_steady_state_control_tick_allocates_nothing() {
     bus.sync_write_field(&mx::TORQUE_ENABLE, &torque_on)
         .unwrap();
     let imu = Mti30::open(robot.imu_port(), None, MtiOptions::default()).unwrap();
-    let mut tick = ControlTick::new(bus, imu, calibration, SafetyLimits::default());
+    let mut tick = ControlTick::new(bus, imu, calibration);
     let gait = Gait::new(
         &Genotype::uniform(0.5).unwrap(),
         Complexity::new(0.2).unwrap(),
         LegExtensions::default(),
     );
     let mut clock = SimClock::new(robot.clone(), Duration::from_millis(10));
+    let mut sensed = Sensed::default();
+    let mut targets = JointTargets::default();
     let mut run = |n: usize, records: &mut Vec<SampleRecord>| {
         let mut allocating = 0;
         for _ in 0..n {
             let t_s = clock.wait_next_tick();
             let before = allocations();
-            let record = tick.run(t_s, &gait).unwrap();
+            tick.sense(t_s, &mut sensed);
+            assert!(sensed.bus_error.is_none() && sensed.imu_error.is_none());
+            assert!(sensed.servos.iter().all(|s| s.answered));
+            gait.targets(t_s, &mut targets);
+            tick.write_goals(&targets.joints_rad).unwrap();
+            let record = sensed.record.clone();
             allocating += usize::from(allocations() != before);
             records.push(record);
         }

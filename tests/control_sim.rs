@@ -1,15 +1,16 @@
-//! The control tick and the simulated evaluator on the physics world: the default gait walks
-//! forward, and every goal written to the servos is within the calibrated limits.
+//! The simulated evaluator on the physics world — the robot's control loop and safety rules,
+//! stepped on simulated time: the default gait walks forward, every goal written to the servos
+//! is within the calibrated limits, and faults injected at simulated times stop the evaluation
+//! as the robot's rules say.
 
-use dyret::control::sim_evaluator::{SimEvaluator, SimEvaluatorConfig};
-use dyret::control::{Clock, ControlError, SimClock};
 use dyret::robot::{Joint, JOINT_COUNT};
+use dyret::simulation::sim_evaluator::{SimEvaluator, SimEvaluatorConfig};
+use std::sync::mpsc::TryRecvError;
 use std::time::Duration;
 
 use dyret::supervisor::{EvalFault, EvalSpec, Evaluator};
 use dyret_firmware_protocol::control_table::mx;
 use dyret_sim::devices::EmulatedServo;
-use dyret_sim::world::PhysicsPlant;
 use dyret_sim::Fault;
 use proptest::prelude::*;
 
@@ -64,15 +65,16 @@ proptest! {
         let spec = EvalSpec { distance_m: 100.0, timeout_s: 10.0 };
         sim.prepare(&genes, &spec).unwrap();
         let gait = sim.gait_of(&genes).unwrap();
-        let cal = sim.tick().calibration().clone();
-        let mut clock = SimClock::new(sim.robot().clone(), sim.period());
-        // One whole gait cycle (at most 2 s), checking the goals the servos hold after every tick.
-        let ticks = (gait.period_s().min(2.0) / 0.01).ceil() as usize + 1;
+        let cal = sim.control().control_tick().calibration().clone();
+        let done = sim.begin_evaluation(&genes, &spec).unwrap();
+        // The settling and one whole gait cycle (at most 2 s), checking the goals the servos
+        // hold after every tick.
+        let ticks = ((0.5 + gait.period_s().min(2.0)) / 0.01).ceil() as usize + 1;
         for _ in 0..ticks {
-            let t_s = clock.wait_next_tick();
-            match sim.tick_mut().run(t_s, &gait) {
-                Ok(_) | Err(ControlError::Fell { .. }) => {}
-                Err(e) => return Err(TestCaseError::fail(e.to_string())),
+            prop_assert!(sim.step());
+            match done.try_recv() {
+                Err(TryRecvError::Empty) | Ok(Err(EvalFault::Fell)) => {}
+                other => return Err(TestCaseError::fail(format!("{other:?}"))),
             }
             let goals = written_goal_ticks(&sim);
             for (i, &g) in goals.iter().enumerate() {
@@ -93,8 +95,15 @@ fn prepared(genotype: &[f64]) -> SimEvaluator {
 fn an_overheated_servo_stops_the_evaluation() {
     let genotype = [0.5; 16];
     let mut sim = prepared(&genotype);
+    // After the evaluation's canonical reset (the next tick), during the settling.
     sim.robot()
-        .with_plant_as::<PhysicsPlant, _>(|p| p.set_temperature(4, 75.0))
+        .inject_at(
+            soon(&sim, 0.3),
+            Fault::Overheat {
+                joint: 4,
+                temperature_c: 75.0,
+            },
+        )
         .unwrap();
     match sim.evaluate(&genotype, &EvalSpec::default()) {
         Err(EvalFault::Overheated {
@@ -143,11 +152,55 @@ fn a_stalled_imu_is_stale_data() {
 fn a_pushed_over_robot_has_fallen() {
     let genotype = [0.5; 16];
     let mut sim = prepared(&genotype);
+    // 0.3 s into the walk (after the reset and 0.5 s of settling).
     sim.robot()
-        .with_plant_as::<PhysicsPlant, _>(|p| p.push_trunk([60.0, 0.0, 0.0], [0.0, 8.0, 0.0]))
+        .inject_at(
+            soon(&sim, 0.8),
+            Fault::PushTrunk {
+                impulse_n_s: [60.0, 0.0, 0.0],
+                angular_impulse_n_m_s: [0.0, 8.0, 0.0],
+            },
+        )
         .unwrap();
-    let out = sim.evaluate(&genotype, &EvalSpec::default()).unwrap();
-    assert!(out.fell);
+    let ticks0 = sim.control().tick_no();
+    assert_eq!(
+        sim.evaluate(&genotype, &EvalSpec::default()),
+        Err(EvalFault::Fell)
+    );
     // It stopped early, at the fall.
-    assert!(out.samples.len() < 1000, "{} samples", out.samples.len());
+    let ticks = sim.control().tick_no() - ticks0;
+    assert!(ticks < 500, "{ticks} ticks");
+}
+
+/// A fault injected at a simulated time lands on the same tick in every run: the same
+/// evaluation with the same scheduled fault ends at the same tick with the same fault.
+#[test]
+fn a_fault_at_a_simulated_time_hits_the_same_tick_every_run() {
+    let genotype = [0.5; 16];
+    let run = || {
+        let mut sim = prepared(&genotype);
+        sim.robot()
+            .inject_at(
+                soon(&sim, 1.234),
+                Fault::Overheat {
+                    joint: 7,
+                    temperature_c: 80.0,
+                },
+            )
+            .unwrap();
+        let ticks0 = sim.control().tick_no();
+        let r = sim.evaluate(&genotype, &EvalSpec::default());
+        (sim.control().tick_no() - ticks0, r)
+    };
+    let (ticks, r) = run();
+    assert!(
+        matches!(r, Err(EvalFault::Overheated { joint: 7, .. })),
+        "{r:?}"
+    );
+    assert_eq!(run(), (ticks, r));
+}
+
+/// `s` seconds of simulated time from now.
+fn soon(sim: &SimEvaluator, s: f64) -> dyret_sim::clock::SimTime {
+    sim.robot().now().after(Duration::from_secs_f64(s))
 }

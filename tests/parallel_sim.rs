@@ -4,8 +4,8 @@
 
 use std::path::Path;
 
-use dyret::control::parallel_evaluator::ParallelSimEvaluator;
-use dyret::control::sim_evaluator::{SimEvaluator, SimEvaluatorConfig};
+use dyret::simulation::parallel_evaluator::ParallelSimEvaluator;
+use dyret::simulation::sim_evaluator::{SimEvaluator, SimEvaluatorConfig};
 use dyret::supervisor::{
     AutomaticOperator, Durability, Evaluator, ExperimentConfig, OperatorAction, RunEnd, Supervisor,
 };

@@ -87,7 +87,8 @@ pub enum Fault {
         duration: Duration,
     },
     /// Jam (or free) linear actuator `channel` in the plant: it stops moving whatever the motor
-    /// does, so the board's stuck rule fires. Needs a plant with that hook ([`crate::plant::SimplePlant`]).
+    /// does, so the board's stuck rule fires. Needs a plant with that hook
+    /// ([`crate::plant::SimplePlant`] or [`crate::world::PhysicsPlant`]).
     JamActuator {
         /// Actuator channel 0–7.
         channel: usize,
@@ -95,12 +96,20 @@ pub enum Fault {
         jammed: bool,
     },
     /// Set servo joint `joint`'s temperature in the plant (overheating). Needs
-    /// [`crate::plant::SimplePlant`].
+    /// [`crate::plant::SimplePlant`] or [`crate::world::PhysicsPlant`].
     Overheat {
         /// Joint 0–11.
         joint: usize,
         /// New temperature, °C.
         temperature_c: f64,
+    },
+    /// Push the trunk: an impulse (N·s, world frame) at its centre of mass and an angular
+    /// impulse (N·m·s), over the next physics step. Needs [`crate::world::PhysicsPlant`].
+    PushTrunk {
+        /// Linear impulse, N·s.
+        impulse_n_s: [f64; 3],
+        /// Angular impulse, N·m·s.
+        angular_impulse_n_m_s: [f64; 3],
     },
 }
 

@@ -210,6 +210,8 @@ pub struct SimplePlant {
     thermal: ThermalModel,
     /// Supply voltage, V.
     pub supply_voltage_v: f64,
+    /// The IMU's orientation (w, x, y, z): level unless tipped ([`SimplePlant::tip`]).
+    orientation: [f64; 4],
 }
 
 impl Default for SimplePlant {
@@ -237,7 +239,15 @@ impl SimplePlant {
             actuators: [SimpleActuator::default(); ACTUATORS],
             thermal,
             supply_voltage_v: 12.0,
+            orientation: [1.0, 0.0, 0.0, 0.0],
         }
+    }
+
+    /// Fault injection: tip the trunk (and its IMU) by `roll_rad` about the x axis (0: level
+    /// again), as a fall would.
+    pub fn tip(&mut self, roll_rad: f64) {
+        let h = roll_rad / 2.0;
+        self.orientation = [h.cos(), h.sin(), 0.0, 0.0];
     }
 
     /// Fault injection: jam actuator `channel` (it stops moving; the board will report it stuck).
@@ -350,7 +360,10 @@ impl Plant for SimplePlant {
     }
 
     fn imu(&self) -> ImuReading {
-        ImuReading::default()
+        ImuReading {
+            orientation: self.orientation,
+            ..ImuReading::default()
+        }
     }
 
     fn step(&mut self, dt: Duration) {

@@ -18,6 +18,7 @@ use crate::plant::{
     ActuatorState, ImuReading, JointCommand, JointState, Plant, SimplePlant, JOINTS,
 };
 use crate::wire::{Line, UsbDelivery};
+use crate::world::PhysicsPlant;
 
 /// How a simulated robot is set up.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -144,14 +145,21 @@ struct Inner {
     next_step: SimTime,
     bus: DxlBus,
     imu: SerialLine,
+    /// Faults to inject at simulated times, earliest last (popped from the end).
+    scheduled: Vec<(SimTime, u64, Fault)>,
+    scheduled_seq: u64,
 }
 
 impl Inner {
     fn next_event(&self) -> SimTime {
         let mut t = self.next_step;
-        for a in [self.bus.next_arrival(), self.imu.to_device.next_arrival()]
-            .into_iter()
-            .flatten()
+        for a in [
+            self.bus.next_arrival(),
+            self.imu.to_device.next_arrival(),
+            self.scheduled.last().map(|s| s.0),
+        ]
+        .into_iter()
+        .flatten()
         {
             t = t.min(a);
         }
@@ -166,6 +174,13 @@ impl Inner {
             }
             self.now = self.now.max(t);
             let now = self.now;
+            // Scheduled faults first: they act at their time, before what happens then.
+            while self.scheduled.last().is_some_and(|s| s.0 <= now) {
+                if let Some((_, _, fault)) = self.scheduled.pop() {
+                    // Checked when scheduled (`SimRobot::inject_at`); nothing else can fail.
+                    let _ = self.apply(fault);
+                }
+            }
             self.bus.receive(now, self.plant.as_plant_mut());
             self.imu.deliver(now, self.plant.as_plant());
             if self.next_step <= now {
@@ -176,6 +191,111 @@ impl Inner {
             }
         }
         self.now = self.now.max(target);
+    }
+
+    /// Whether `fault` could be injected (without injecting it).
+    fn check(&mut self, fault: &Fault) -> Result<(), FaultError> {
+        let known = |g: &mut Inner, id: u8| g.bus.devices_mut().iter().any(|d| d.id() == id);
+        let any = self.plant.as_any_mut();
+        let simple = any.is::<SimplePlant>();
+        let physics = any.is::<PhysicsPlant>();
+        match fault {
+            Fault::DropReplyByte { id, .. }
+            | Fault::FlipReplyByte { id, .. }
+            | Fault::GarbleCrc { id }
+            | Fault::DelayReplies { id, .. }
+            | Fault::HardwareAlert { id, .. } => {
+                if !known(self, *id) {
+                    return Err(FaultError::NoSuchDevice(*id));
+                }
+            }
+            Fault::RandomReplyCorruption {
+                drop_probability,
+                flip_probability,
+                ..
+            } => {
+                for p in [*drop_probability, *flip_probability] {
+                    if !(0.0..=1.0).contains(&p) {
+                        return Err(FaultError::BadProbability(p));
+                    }
+                }
+            }
+            Fault::Silence { .. } | Fault::StallImu { .. } => {}
+            Fault::JamActuator { .. } if !(simple || physics) => {
+                return Err(FaultError::UnsupportedByPlant("jam_actuator"))
+            }
+            Fault::Overheat { .. } if !(simple || physics) => {
+                return Err(FaultError::UnsupportedByPlant("set_temperature"))
+            }
+            Fault::PushTrunk { .. } if !physics => {
+                return Err(FaultError::UnsupportedByPlant("push_trunk"))
+            }
+            Fault::JamActuator { .. } | Fault::Overheat { .. } | Fault::PushTrunk { .. } => {}
+        }
+        Ok(())
+    }
+
+    /// Injects `fault` now.
+    fn apply(&mut self, fault: Fault) -> Result<(), FaultError> {
+        self.check(&fault)?;
+        let g = self;
+        match fault {
+            Fault::DropReplyByte { .. }
+            | Fault::FlipReplyByte { .. }
+            | Fault::GarbleCrc { .. }
+            | Fault::DelayReplies { .. } => g.bus.faults_mut().add_counted(&fault),
+            Fault::Silence { id, silent } => g.bus.faults_mut().set_silent(id, silent),
+            Fault::RandomReplyCorruption {
+                id,
+                seed,
+                drop_probability,
+                flip_probability,
+            } => {
+                g.bus
+                    .faults_mut()
+                    .set_random(id, seed, drop_probability, flip_probability)?;
+            }
+            Fault::HardwareAlert { id, bits } => {
+                let now = g.now;
+                let plant = g.plant.as_plant_mut();
+                let device = g
+                    .bus
+                    .devices_mut()
+                    .iter_mut()
+                    .find(|d| d.id() == id)
+                    .ok_or(FaultError::NoSuchDevice(id))?;
+                device.inject_hardware_error(&mut Ctx { now, plant }, bits);
+            }
+            Fault::StallImu { duration } => g.imu.stalled_until = g.now.after(duration),
+            Fault::JamActuator { channel, jammed } => {
+                let any = g.plant.as_any_mut();
+                if let Some(p) = any.downcast_mut::<SimplePlant>() {
+                    p.jam_actuator(channel, jammed);
+                } else if let Some(p) = any.downcast_mut::<PhysicsPlant>() {
+                    p.jam_actuator(channel, jammed);
+                }
+            }
+            Fault::Overheat {
+                joint,
+                temperature_c,
+            } => {
+                let any = g.plant.as_any_mut();
+                if let Some(p) = any.downcast_mut::<SimplePlant>() {
+                    p.set_temperature(joint, temperature_c);
+                } else if let Some(p) = any.downcast_mut::<PhysicsPlant>() {
+                    p.set_temperature(joint, temperature_c);
+                }
+            }
+            Fault::PushTrunk {
+                impulse_n_s,
+                angular_impulse_n_m_s,
+            } => {
+                if let Some(p) = g.plant.as_any_mut().downcast_mut::<PhysicsPlant>() {
+                    p.push_trunk(impulse_n_s, angular_impulse_n_m_s);
+                }
+            }
+        }
+        Ok(())
     }
 
     fn host_line(&mut self, kind: PortKind) -> &mut Line {
@@ -225,6 +345,8 @@ impl SimRobot {
                 rx: Vec::new(),
                 stalled_until: SimTime::ZERO,
             },
+            scheduled: Vec::new(),
+            scheduled_seq: 0,
         };
         inner.bus.host_line().set_usb(config.servo_usb);
         Self {
@@ -334,67 +456,35 @@ impl SimRobot {
         self.lock().bus.stats()
     }
 
-    /// Injects a fault (see [`Fault`]); deterministic for a given seed and call sequence.
+    /// Injects a fault (see [`Fault`]) now; deterministic for a given seed and call sequence.
     pub fn inject(&self, fault: Fault) -> Result<(), FaultError> {
+        self.lock().apply(fault)
+    }
+
+    /// Injects `fault` when simulated time reaches `at` (at once if it already has), so that a
+    /// test's fault lands on the same tick in every run whatever the wall clock does. The fault
+    /// is checked now (a device that is not there, a hook the plant lacks).
+    pub fn inject_at(&self, at: SimTime, fault: Fault) -> Result<(), FaultError> {
         let g = &mut *self.lock();
-        let known = |g: &mut Inner, id: u8| g.bus.devices_mut().iter().any(|d| d.id() == id);
-        match fault {
-            Fault::DropReplyByte { id, .. }
-            | Fault::FlipReplyByte { id, .. }
-            | Fault::GarbleCrc { id }
-            | Fault::DelayReplies { id, .. } => {
-                if !known(g, id) {
-                    return Err(FaultError::NoSuchDevice(id));
-                }
-                g.bus.faults_mut().add_counted(&fault);
-            }
-            Fault::Silence { id, silent } => g.bus.faults_mut().set_silent(id, silent),
-            Fault::RandomReplyCorruption {
-                id,
-                seed,
-                drop_probability,
-                flip_probability,
-            } => {
-                g.bus
-                    .faults_mut()
-                    .set_random(id, seed, drop_probability, flip_probability)?;
-            }
-            Fault::HardwareAlert { id, bits } => {
-                let now = g.now;
-                let plant = g.plant.as_plant_mut();
-                let device = g
-                    .bus
-                    .devices_mut()
-                    .iter_mut()
-                    .find(|d| d.id() == id)
-                    .ok_or(FaultError::NoSuchDevice(id))?;
-                device.inject_hardware_error(&mut Ctx { now, plant }, bits);
-            }
-            Fault::StallImu { duration } => g.imu.stalled_until = g.now.after(duration),
-            Fault::JamActuator { channel, jammed } => g
-                .plant
-                .as_any_mut()
-                .downcast_mut::<SimplePlant>()
-                .ok_or(FaultError::UnsupportedByPlant("jam_actuator"))?
-                .jam_actuator(channel, jammed),
-            Fault::Overheat {
-                joint,
-                temperature_c,
-            } => g
-                .plant
-                .as_any_mut()
-                .downcast_mut::<SimplePlant>()
-                .ok_or(FaultError::UnsupportedByPlant("set_temperature"))?
-                .set_temperature(joint, temperature_c),
+        g.check(&fault)?;
+        if at <= g.now {
+            return g.apply(fault);
         }
+        let seq = g.scheduled_seq;
+        g.scheduled_seq += 1;
+        g.scheduled.push((at, seq, fault));
+        // Latest first, so the earliest (and, at one time, the first scheduled) pops first.
+        g.scheduled.sort_by_key(|s| std::cmp::Reverse((s.0, s.1)));
         Ok(())
     }
 
-    /// Removes every bus fault (counted, silent, random) and ends an IMU stall. Latched hardware
-    /// errors and plant faults stay (Reboot / the plant hooks undo those).
+    /// Removes every bus fault (counted, silent, random), ends an IMU stall and drops the faults
+    /// scheduled for later. Latched hardware errors and plant faults stay (Reboot / the plant
+    /// hooks undo those).
     pub fn clear_faults(&self) {
         let mut g = self.lock();
         g.bus.faults_mut().clear();
+        g.scheduled.clear();
         g.imu.stalled_until = SimTime::ZERO;
     }
 }

@@ -1,14 +1,14 @@
 //! `dyret evolve --sim`: the experiment in this process on the simulated robot with the physics
-//! world ([`ParallelSimEvaluator`]: a fresh `SimEvaluator` per evaluation, `--threads` of them at
-//! once), as fast as the CPU allows, resets confirmed automatically.
+//! world ([`ParallelSimEvaluator`]: `--threads` simulated robots at once, each running the
+//! robot's own control loop), as fast as the CPU allows, resets confirmed automatically.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, Context as _};
-use dyret::control::parallel_evaluator::ParallelSimEvaluator;
-use dyret::control::sim_evaluator::SimEvaluatorConfig;
+use dyret::simulation::parallel_evaluator::ParallelSimEvaluator;
+use dyret::simulation::sim_evaluator::SimEvaluatorConfig;
 use dyret::supervisor::{
     AutomaticOperator, Context, Durability, Operator, OperatorAction, RunEnd, Status, Supervisor,
     Verdict,

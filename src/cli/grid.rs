@@ -15,8 +15,8 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context as _};
-use dyret::control::parallel_evaluator::{available_threads, ParallelSimEvaluator};
-use dyret::control::sim_evaluator::SimEvaluatorConfig;
+use dyret::simulation::parallel_evaluator::{available_threads, ParallelSimEvaluator};
+use dyret::simulation::sim_evaluator::SimEvaluatorConfig;
 use dyret::supervisor::{
     AutomaticOperator, Context, Durability, ExperimentConfig, Operator, OperatorAction, RunEnd,
     Status, Supervisor, Verdict,

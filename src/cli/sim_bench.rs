@@ -2,12 +2,13 @@
 //!
 //! The paper's default gait (every gene 0.5 at complexity 0) walks for `--seconds` simulated
 //! seconds on the rapier3d world through the real host code: [`SimEvaluator`] brings the robot
-//! up (ping, Return Delay, torque on, the MTi-30 into measurement) and settles it at the gait's
-//! start pose (not timed); then each 100 Hz tick is [`SimClock::wait_next_tick`] (the world's
-//! physics steps, the emulated servos, actuator board and MTi-30, the USB delivery model) and
-//! [`ControlTick::run`](dyret::control::ControlTick::run) (one Sync Read of the twelve servos'
-//! state block and one Sync Write of their goals on the byte-level bus, every IMU sample decoded
-//! by the `Mti30` driver, the safety checks, the gait).
+//! up (the daemon's start-up: ping, configuration, torque on, the MTi-30 into measurement) and
+//! prepares the evaluation (not timed); then the evaluation is timed: the control loop's
+//! canonical reset, settling and walk, each 100 Hz tick the world's physics steps, the emulated
+//! servos, actuator board and MTi-30, the USB delivery model, one Sync Read of the twelve
+//! servos' state block and one Sync Write of their goals on the byte-level bus, every IMU
+//! sample decoded by the `Mti30` driver, the robot's safety rules and the gait. The simulated
+//! time is the loop's ticks (the walk and its 0.5 s of settling).
 //!
 //! Time is measured as this thread's CPU time (`/proc/thread-self/schedstat`; the machine may
 //! be shared) and as wall time: first one world on one thread, then `--worlds` worlds on as
@@ -17,9 +18,8 @@ use std::io::Write;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use dyret::control::sim_evaluator::{SimEvaluator, SimEvaluatorConfig};
-use dyret::control::{Clock, SimClock};
-use dyret::supervisor::{EvalSpec, Evaluator};
+use dyret::simulation::sim_evaluator::{SimEvaluator, SimEvaluatorConfig};
+use dyret::supervisor::{EvalFault, EvalSpec, Evaluator};
 use dyret_sim::world::{JointModel, PhysicsPlant, WorldConfig};
 
 /// Arguments of `dyret sim bench`.
@@ -81,7 +81,10 @@ fn thread_cpu() -> Option<Duration> {
 struct Walk {
     wall: Duration,
     cpu: Option<Duration>,
+    /// Control ticks of the evaluation (the canonical reset's settling and the walk).
     ticks: u64,
+    /// Simulated time of those ticks, s.
+    simulated_s: f64,
     steps: u64,
     /// Ground-truth forward (world +y) displacement of the trunk, m.
     forward_m: f64,
@@ -92,53 +95,46 @@ struct Walk {
 fn walk(world: &WorldConfig, seconds: f64) -> anyhow::Result<Walk> {
     let mut config = SimEvaluatorConfig::new(0.0, false);
     config.world = world.clone();
-    config.period = PERIOD;
+    config.robot.control.loop_rate_hz = (1.0 / PERIOD.as_secs_f64()).round() as u32;
     let mut sim = SimEvaluator::new(config).context("bringing up the simulated robot")?;
     let spec = EvalSpec {
         distance_m: f64::INFINITY,
         timeout_s: seconds,
     };
     sim.prepare(&GENOTYPE, &spec)
-        .map_err(|e| anyhow::anyhow!("settling at the start pose: {e:?}"))?;
-    let gait = sim
-        .gait_of(&GENOTYPE)
-        .map_err(|e| anyhow::anyhow!("the default gait: {e:?}"))?;
-    let truth = |sim: &SimEvaluator| {
-        sim.robot()
-            .with_plant_as::<PhysicsPlant, _>(|p| p.ground_truth())
-            .context("the simulated robot has no physics world")
-    };
-    let start = truth(&sim)?;
-    let ticks = (seconds / PERIOD.as_secs_f64()).round() as u64;
-    let mut clock = SimClock::new(sim.robot().clone(), PERIOD);
-    let mut fell = false;
+        .map_err(|e| anyhow::anyhow!("preparing the evaluation: {e:?}"))?;
+    let ticks0 = sim.control().tick_no();
     let cpu0 = thread_cpu();
     let t0 = Instant::now();
-    // Tick k's goals are written at t = k·10 ms; the last one is followed by one more 10 ms
-    // of physics, so `ticks` ticks simulate exactly `ticks` × 10 ms.
-    for _ in 0..ticks {
-        let t_s = clock.wait_next_tick();
-        match sim.tick_mut().run(t_s, &gait) {
-            Ok(_) => {}
-            Err(dyret::control::ControlError::Fell { .. }) => fell = true,
-            Err(e) => anyhow::bail!("control tick at {t_s:.2} s: {e}"),
-        }
-    }
-    clock.wait_next_tick();
+    let outcome = sim.evaluate(&GENOTYPE, &spec);
     let wall = t0.elapsed();
     let cpu = match (cpu0, thread_cpu()) {
         (Some(a), Some(b)) => Some(b.saturating_sub(a)),
         _ => None,
     };
-    let end = truth(&sim)?;
+    let ticks = sim.control().tick_no() - ticks0;
+    let simulated_s = ticks as f64 * PERIOD.as_secs_f64();
+    let (forward_m, lateral_m, fallen) = match outcome {
+        Ok(out) => {
+            let last = out.samples.last();
+            (
+                last.and_then(|r| r.forward_m).unwrap_or(0.0),
+                last.and_then(|r| r.lateral_m).unwrap_or(0.0),
+                out.fell,
+            )
+        }
+        Err(EvalFault::Fell) => (0.0, 0.0, true),
+        Err(e) => anyhow::bail!("the walk: {e:?}"),
+    };
     Ok(Walk {
         wall,
         cpu,
         ticks,
-        steps: (seconds / world.dt_s).round() as u64,
-        forward_m: end.position_m[1] - start.position_m[1],
-        lateral_m: end.position_m[0] - start.position_m[0],
-        fallen: fell || end.fallen,
+        simulated_s,
+        steps: (simulated_s / world.dt_s).round() as u64,
+        forward_m,
+        lateral_m,
+        fallen,
     })
 }
 
@@ -190,11 +186,11 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let cpu_all: Option<Duration> = all.iter().map(|w| w.cpu).sum();
     let steps_all: u64 = all.iter().map(|w| w.steps).sum();
     let ticks_all: u64 = all.iter().map(|w| w.ticks).sum();
-    let simulated_all = seconds * worlds as f64;
+    let simulated_all: f64 = all.iter().map(|w| w.simulated_s).sum();
 
     let one_time = one.cpu.unwrap_or(one.wall);
-    let rtf = seconds / one_time.as_secs_f64();
-    let rtf_wall = seconds / one.wall.as_secs_f64();
+    let rtf = one.simulated_s / one_time.as_secs_f64();
+    let rtf_wall = one.simulated_s / one.wall.as_secs_f64();
     let rtf_all = simulated_all / slowest_wall.as_secs_f64();
     let rtf_all_cpu = cpu_all.map(|c| simulated_all / c.as_secs_f64());
     let dt_ms = world.dt_s * 1000.0;
@@ -204,6 +200,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         let line = serde_json::json!({
             "worlds": worlds,
             "seconds": seconds,
+            "simulated_s": one.simulated_s,
             "dt_ms": dt_ms,
             "control_hz": 1.0 / PERIOD.as_secs_f64(),
             "joint_model": format!("{:?}", world.joint_model).to_lowercase(),
@@ -230,16 +227,17 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     }
     writeln!(
         out,
-        "dyret sim bench: the default gait (complexity 0) for {seconds} s simulated, physics step \
-         {dt_ms} ms ({:?} joints), 100 Hz control through the whole stack (12 servos + actuator board + MTi-30 \
+        "dyret sim bench: the default gait (complexity 0), one evaluation of {seconds} s \
+         ({:.2} s simulated with its settling), physics step {dt_ms} ms ({:?} joints), 100 Hz control through the whole stack (12 servos + actuator board + MTi-30 \
          on the byte-level bus)",
+        one.simulated_s,
         world.joint_model
     )?;
     if let Some(cpu) = one.cpu {
         writeln!(
             out,
             "1 world, 1 thread, CPU time:  real-time factor {:.1}x, {:.2} us/physics step, {:.1} us/control tick",
-            seconds / cpu.as_secs_f64(),
+            one.simulated_s / cpu.as_secs_f64(),
             us_per(cpu, one.steps),
             us_per(cpu, one.ticks)
         )?;

@@ -1,28 +1,21 @@
 //! The control loop's building blocks: the [`Clock`] (wall clock on the robot, [`SimClock`] in
-//! simulation) and the [`ControlTick`], one pass of the control loop:
+//! simulation) and the [`ControlTick`], the loop's I/O of one tick:
 //!
-//! 1. one Sync Read of the servos' state block (`mx::STATE_BLOCK_ADDRESS`/`LEN`): present
-//!    position, current, temperature;
-//! 2. every IMU sample that arrived ([`Mti30::poll_samples`]);
-//! 3. safety: servo read failures, temperature (stop at [`SafetyLimits::stop_temperature_c`]),
-//!    tilt from the IMU's orientation (a fall), a stale IMU;
-//! 4. the gait's targets at time t ([`Gait::targets`]);
-//! 5. goals through [`Calibration::rad_to_ticks`] (clamped to the calibrated limits) and ONE
-//!    Sync Write of Goal Position;
-//! 6. a [`SampleRecord`] of the tick (time, joints, currents, temperatures, IMU).
+//! 1. [`ControlTick::sense`]: one Sync Read of the servos' state block
+//!    (`mx::STATE_BLOCK_ADDRESS`/`LEN`: present position, current, voltage, temperature) and
+//!    every IMU sample that arrived ([`Mti30::poll_samples`]), into a [`Sensed`] with the tick's
+//!    [`SampleRecord`];
+//! 2. [`ControlTick::write_goals`]: goals through [`Calibration::rad_to_ticks`] (clamped to the
+//!    calibrated limits) and ONE Sync Write of Goal Position.
+//!
+//! What to make of what was sensed — the safety rules, the modes, the gait — is the control
+//! loop's (`daemon::control_loop`), the one on the robot and in simulation.
 //!
 //! Nothing allocates in a steady-state tick: the goal and ID arrays are fixed, the IMU buffer is
-//! reserved at construction and cleared every tick, and the record is returned by value.
-//!
-//! - [`sim_evaluator`]: the supervisor's [`Evaluator`](crate::supervisor::Evaluator) on the
-//!   simulated robot with the physics world.
+//! reserved at construction and cleared every tick.
 
 #[cfg(feature = "sim")]
-pub mod parallel_evaluator;
-#[cfg(feature = "sim")]
 mod sim_clock;
-#[cfg(feature = "sim")]
-pub mod sim_evaluator;
 
 #[cfg(feature = "sim")]
 pub use sim_clock::SimClock;
@@ -32,10 +25,9 @@ use std::time::{Duration, Instant};
 use dyret_firmware_protocol::control_table::mx;
 
 use crate::dynamixel::{BusError, DynamixelBus};
-use crate::gait::{Gait, JointTargets};
 use crate::imu::{ImuError, ImuSample, Mti30};
 use crate::robot::{Calibration, ConversionError, Joint, Ticks, JOINT_COUNT};
-use crate::supervisor::{EvalFault, SampleRecord};
+use crate::supervisor::SampleRecord;
 use crate::transport::Transport;
 
 /// Amperes per raw Present Current unit of the MX series (3.36 mA).
@@ -100,85 +92,15 @@ impl Clock for WallClock {
     }
 }
 
-/// Safety thresholds checked every tick.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SafetyLimits {
-    /// A servo at or above this temperature stops the evaluation, °C (70 °C by default: the
-    /// daemon's `[limits]`).
-    pub stop_temperature_c: f64,
-    /// Trunk tilt (IMU orientation) above which the robot has fallen, rad.
-    pub max_tilt_rad: f64,
-}
-
-impl Default for SafetyLimits {
-    fn default() -> Self {
-        Self {
-            stop_temperature_c: 70.0,
-            max_tilt_rad: 60f64.to_radians(),
-        }
-    }
-}
-
-/// Why a control tick stopped the gait.
+/// Why a goal write failed.
 #[derive(Debug, thiserror::Error)]
 pub enum ControlError {
-    /// The bus itself failed (transport, encoding) during the Sync Read or Sync Write.
+    /// The bus itself failed (transport, encoding) during the Sync Write.
     #[error("servo bus: {0}")]
     Bus(#[from] BusError),
-    /// A servo did not deliver its state block (timeout, corrupt reply, hardware alert).
-    #[error("servo {id}: state read failed: {detail}")]
-    ServoRead {
-        /// Servo ID.
-        id: u8,
-        /// What the bus reported.
-        detail: String,
-    },
-    /// A servo is too hot to go on.
-    #[error("servo {id} at {temperature_c} °C (stop at {limit_c} °C)")]
-    Overheated {
-        /// Servo ID (= joint index).
-        id: u8,
-        /// Its temperature, °C.
-        temperature_c: f64,
-        /// The stop threshold, °C.
-        limit_c: f64,
-    },
-    /// The IMU says the trunk tilted past the fall threshold.
-    #[error("fall: trunk tilted {tilt_rad:.2} rad")]
-    Fell {
-        /// The tilt, rad.
-        tilt_rad: f64,
-    },
-    /// The IMU stream failed or went stale.
-    #[error("IMU: {0}")]
-    Imu(#[from] ImuError),
     /// The gait produced an angle with no nearest allowed value (NaN).
     #[error("goal: {0}")]
     Goal(#[from] ConversionError),
-}
-
-impl ControlError {
-    /// The supervisor's view of this fault.
-    pub fn to_eval_fault(&self) -> EvalFault {
-        match self {
-            ControlError::Overheated {
-                id, temperature_c, ..
-            } => EvalFault::Overheated {
-                joint: *id,
-                temperature_c: *temperature_c,
-            },
-            ControlError::Fell { .. } => EvalFault::Fell,
-            ControlError::Imu(ImuError::Stale { .. }) => EvalFault::ImuStale,
-            ControlError::Bus(_) | ControlError::ServoRead { .. } | ControlError::Imu(_) => {
-                EvalFault::CommFailure {
-                    detail: self.to_string(),
-                }
-            }
-            ControlError::Goal(_) => EvalFault::Other {
-                detail: self.to_string(),
-            },
-        }
-    }
 }
 
 /// The latest IMU readings held between samples.
@@ -207,20 +129,12 @@ pub struct ControlTick<S: Transport, I: Transport> {
     goals: [(u8, i64); JOINT_COUNT],
     imu_buf: Vec<ImuSample>,
     held: ImuHeld,
-    limits: SafetyLimits,
-    targets: JointTargets,
     clamped_goals: u64,
-    sensed: Sensed,
 }
 
 impl<S: Transport, I: Transport> ControlTick<S, I> {
     /// A tick over `bus` (servos as the calibration's IDs) and a measuring `imu`.
-    pub fn new(
-        bus: DynamixelBus<S>,
-        imu: Mti30<I>,
-        calibration: Calibration,
-        limits: SafetyLimits,
-    ) -> Self {
+    pub fn new(bus: DynamixelBus<S>, imu: Mti30<I>, calibration: Calibration) -> Self {
         let ids = calibration.servo_ids();
         Self {
             bus,
@@ -230,10 +144,7 @@ impl<S: Transport, I: Transport> ControlTick<S, I> {
             calibration,
             imu_buf: Vec::with_capacity(256),
             held: ImuHeld::default(),
-            limits,
-            targets: JointTargets::default(),
             clamped_goals: 0,
-            sensed: Sensed::default(),
         }
     }
 
@@ -250,11 +161,6 @@ impl<S: Transport, I: Transport> ControlTick<S, I> {
     /// Goals that had to be clamped to the calibrated limits so far.
     pub fn clamped_goals(&self) -> u64 {
         self.clamped_goals
-    }
-
-    /// The targets of the last tick.
-    pub fn last_targets(&self) -> &JointTargets {
-        &self.targets
     }
 
     /// Drops IMU samples that arrived while nobody ticked (e.g. after a reset).
@@ -369,73 +275,6 @@ impl<S: Transport, I: Transport> ControlTick<S, I> {
         sensed.tilt_rad = self.held.tilt_rad;
     }
 
-    /// One tick at gait time `t_s`: read, check, compute, write, record. On an error the goals
-    /// of this tick are not written (the servos hold the previous ones).
-    ///
-    /// # Errors
-    /// The first safety check or bus/IMU failure, as a [`ControlError`].
-    pub fn run(&mut self, t_s: f64, gait: &Gait) -> Result<SampleRecord, ControlError> {
-        let mut sensed = std::mem::take(&mut self.sensed);
-        let r = self.run_sensed(t_s, gait, &mut sensed);
-        self.sensed = sensed;
-        r
-    }
-
-    fn run_sensed(
-        &mut self,
-        t_s: f64,
-        gait: &Gait,
-        sensed: &mut Sensed,
-    ) -> Result<SampleRecord, ControlError> {
-        // 1. State of every servo: one Sync Read; 2. every IMU sample that arrived.
-        self.sense(t_s, sensed);
-        if let Some(detail) = sensed.bus_error.take() {
-            return Err(ControlError::ServoRead { id: 254, detail });
-        }
-        for (i, s) in sensed.servos.iter_mut().enumerate() {
-            if s.alert {
-                return Err(ControlError::ServoRead {
-                    id: self.ids[i],
-                    detail: format!(
-                        "device {}: hardware alert, Hardware Error Status 0x{:02X}",
-                        self.ids[i], s.hardware_error
-                    ),
-                });
-            }
-            if let Some(detail) = s.failure.take() {
-                return Err(ControlError::ServoRead {
-                    id: self.ids[i],
-                    detail,
-                });
-            }
-        }
-        if let Some(e) = sensed.imu_error.take() {
-            return Err(e.into());
-        }
-        let record = sensed.record.clone();
-        // 3. Safety.
-        for (i, &t) in record.joint_temperature_c.iter().enumerate() {
-            if t >= self.limits.stop_temperature_c {
-                return Err(ControlError::Overheated {
-                    id: self.ids[i],
-                    temperature_c: t,
-                    limit_c: self.limits.stop_temperature_c,
-                });
-            }
-        }
-        if self.held.tilt_rad > self.limits.max_tilt_rad {
-            return Err(ControlError::Fell {
-                tilt_rad: self.held.tilt_rad,
-            });
-        }
-        // 4. Gait targets; 5. one Sync Write of the clamped goals.
-        gait.targets(t_s, &mut self.targets);
-        let angles = self.targets.joints_rad;
-        self.write_goals(&angles)?;
-        // 6. The record.
-        Ok(record)
-    }
-
     /// The goals of the last Sync Write, ticks (joint order).
     pub fn last_goal_ticks(&self) -> [Ticks; JOINT_COUNT] {
         self.goals.map(|(_, t)| {
@@ -505,33 +344,5 @@ mod tests {
         // Yaw alone is no tilt.
         let q = [h.cos(), 0.0, 0.0, h.sin()];
         assert!(tilt_of(q).abs() < 1e-9);
-    }
-
-    #[test]
-    fn faults_map_to_eval_faults() {
-        let e = ControlError::Overheated {
-            id: 4,
-            temperature_c: 71.0,
-            limit_c: 70.0,
-        };
-        assert_eq!(
-            e.to_eval_fault(),
-            EvalFault::Overheated {
-                joint: 4,
-                temperature_c: 71.0
-            }
-        );
-        assert_eq!(
-            ControlError::Fell { tilt_rad: 1.2 }.to_eval_fault(),
-            EvalFault::Fell
-        );
-        assert!(matches!(
-            ControlError::ServoRead {
-                id: 1,
-                detail: "timeout".into()
-            }
-            .to_eval_fault(),
-            EvalFault::CommFailure { .. }
-        ));
     }
 }

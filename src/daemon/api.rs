@@ -412,6 +412,9 @@ pub enum Event {
         evaluation_invalidated: bool,
         /// The control tick.
         tick: u64,
+        /// The fault and its particulars (absent for an e-stop, which is no safety fault).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        cause: Option<super::fault::Fault>,
     },
     /// A warning (nothing stopped).
     Warning {

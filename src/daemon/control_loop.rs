@@ -41,6 +41,7 @@ use super::api::{
     WalkStatus,
 };
 
+use super::fault::Fault;
 use super::safety::{Finding, Safety};
 use super::startup;
 use super::timing::TimingStats;
@@ -51,6 +52,7 @@ use crate::control::SimClock;
 use crate::control::{Clock, ControlTick, Sensed, WallClock};
 use crate::gait::{Complexity, Gait, Genotype, JointTargets, LegExtensions};
 use crate::robot::{Joint, JOINT_COUNT};
+use crate::supervisor::sample::BodyPose;
 use crate::supervisor::{EvalFault, EvalSpec, SampleRecord};
 use crate::transport::Transport;
 
@@ -104,6 +106,29 @@ pub const COMMAND_QUEUE: usize = 16;
 /// The control loop's command channel.
 pub fn command_channel() -> (CommandSender, CommandReceiver) {
     crossbeam_channel::bounded(COMMAND_QUEUE)
+}
+
+/// Longest wait for the loop's acknowledgement of a command.
+pub const ACK_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// Sends `command` to the loop over `commands` and waits for the tick at which it took effect
+/// (the loop runs on its own thread).
+///
+/// # Errors
+/// The loop refused it, or did not answer in time.
+pub fn send_command(commands: &CommandSender, command: Command) -> Result<u64, ApiError> {
+    let (ack, done) = std::sync::mpsc::sync_channel(1);
+    let gone = || ApiError::new(ErrorKind::Failed, "the control loop is not running");
+    commands
+        .send_timeout(Envelope { command, ack }, ACK_TIMEOUT)
+        .map_err(|_| gone())?;
+    match done.recv_timeout(ACK_TIMEOUT) {
+        Ok(r) => r,
+        Err(_) => Err(ApiError::new(
+            ErrorKind::Failed,
+            format!("the control loop did not answer within {ACK_TIMEOUT:?}"),
+        )),
+    }
 }
 
 /// Where a job's end is answered.
@@ -192,9 +217,18 @@ impl LoopClock {
         }
     }
 
-    /// The simulated clock of `robot` at `period`, paced to `speed`.
+    /// The simulated clock of `robot` at `period`, paced to `speed`. Its ticks fall on whole
+    /// multiples of `period` of simulated time (the robot is first advanced to the next one),
+    /// so their phase against the plant's steps and the devices' clocks is the same however
+    /// long start-up took.
     #[cfg(feature = "sim")]
     pub fn sim(robot: dyret_sim::SimRobot, period: Duration, speed: SimSpeed) -> Self {
+        let p = period.as_nanos().max(1);
+        let now = robot.now().as_duration().as_nanos();
+        let aligned = now.div_ceil(p).saturating_mul(p);
+        robot.advance_to(dyret_sim::clock::SimTime::ZERO.after(Duration::from_nanos(
+            u64::try_from(aligned).unwrap_or(u64::MAX),
+        )));
         Self::Sim {
             clock: SimClock::new(robot, period),
             speed,
@@ -360,10 +394,13 @@ struct Walk {
     gait: Gait,
     complexity: f64,
     duration_s: f64,
-    /// Loop time at which the gait's t = 0 is (after the approach).
-    t0_s: Option<f64>,
-    approach_until_s: f64,
-    start_y: Option<f64>,
+    /// The tick at which the gait's t = 0 is (after the approach). Walk time is counted in
+    /// whole ticks from it, so it is the same however long the loop ran before.
+    t0_tick: Option<u64>,
+    /// The approach (or an evaluation's settling) ends at this tick at the latest.
+    approach_until_tick: u64,
+    /// The trunk's pose at t = 0 (forward is its heading), by the position source.
+    start_pose: Option<BodyPose>,
     samples: Vec<SampleRecord>,
     /// An experiment's evaluation.
     eval: Option<EvalRun>,
@@ -373,8 +410,6 @@ struct Walk {
 struct EvalRun {
     /// End at this forward distance (ground truth), m.
     distance_m: Option<f64>,
-    /// Ground-truth (x, y) at t = 0.
-    start_xy: Option<[f64; 2]>,
     label: String,
     done: EvaluationDone,
 }
@@ -421,8 +456,16 @@ impl Mode {
     }
 }
 
-/// Ground truth (x, y, z of the trunk, m) when the backend has one (the simulator).
-pub type GroundTruth = Box<dyn Fn() -> Option<[f64; 3]> + Send>;
+/// `ticks` periods in seconds, computed in integer nanoseconds so that a walk's time is the
+/// same bits however long the loop ran before it.
+fn ticks_to_s(period: Duration, ticks: u64) -> f64 {
+    let ns = period.as_nanos().saturating_mul(u128::from(ticks));
+    Duration::from_nanos(u64::try_from(ns).unwrap_or(u64::MAX)).as_secs_f64()
+}
+
+/// The trunk's pose by the position source, when the backend has one per tick (the
+/// simulator's ground truth).
+pub type GroundTruth = Box<dyn Fn() -> Option<BodyPose> + Send>;
 
 /// Puts the robot at a pose (joint angles, rad), upright on the ground, when the backend can
 /// (the simulator: `PhysicsPlant::reset_to`). What a person resetting the robot does.
@@ -464,9 +507,14 @@ pub struct ControlLoop<S: Transport, I: Transport> {
     estop_unconfirmed: bool,
     job: Option<Job>,
     world_reset: Option<WorldReset>,
-    /// Until this loop time a fall is not a fault: the world was just reset and the latest
-    /// IMU sample may still be from before.
-    fall_grace_until_s: f64,
+    /// Until this tick a fall is not a fault: the world was just reset and the latest IMU
+    /// sample may still be from before.
+    fall_grace_until_tick: u64,
+    /// The tick from which the periodic reads (board status, bus watchdog) are counted: an
+    /// evaluation's start, so its bus traffic is the same whatever ran before it.
+    phase_tick: u64,
+    /// The control period.
+    period: Duration,
     /// The previous tick's loop time (the gap to it may have tripped the bus watchdog).
     prev_tick_t_s: Option<f64>,
 }
@@ -491,7 +539,8 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
     ) -> Self {
         let ids = tick.servo_ids();
         let rest = rest_pose_rad();
-        Self {
+        let period = config.control.period();
+        let lp = Self {
             safety: Safety::new(config.limits.clone(), ids),
             stats: TimingStats::new(f64::from(config.control.loop_rate_hz)),
             tick,
@@ -523,8 +572,23 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             estop_unconfirmed: false,
             job: None,
             world_reset: None,
-            fall_grace_until_s: 0.0,
-        }
+            fall_grace_until_tick: 0,
+            phase_tick: 0,
+            period,
+        };
+        // The snapshot says Resting from the start, whoever steps the loop.
+        lp.publish();
+        lp
+    }
+
+    /// `s` seconds in whole control ticks (rounded).
+    fn ticks_of(&self, s: f64) -> u64 {
+        (s / self.period.as_secs_f64()).round() as u64
+    }
+
+    /// `ticks` control ticks in seconds.
+    fn ticks_s(&self, ticks: u64) -> f64 {
+        ticks_to_s(self.period, ticks)
     }
 
     /// With a way to reset the (simulated) world before an evaluation.
@@ -533,68 +597,29 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         self
     }
 
-    /// The safety fault of `kind` as an evaluation fault.
-    fn eval_fault(&self, kind: FaultKind, detail: &str) -> EvalFault {
-        let r = &self.sensed.record;
-        match kind {
-            FaultKind::Fall => EvalFault::Fell,
-            FaultKind::Overheated => {
-                let (i, t) = r
-                    .joint_temperature_c
-                    .iter()
-                    .copied()
-                    .enumerate()
-                    .fold((0, f64::MIN), |a, (i, t)| if t > a.1 { (i, t) } else { a });
-                EvalFault::Overheated {
-                    joint: self.ids[i],
-                    temperature_c: t,
-                }
-            }
-            FaultKind::Voltage => EvalFault::Voltage {
-                volts: self
-                    .sensed
-                    .servos
-                    .iter()
-                    .filter(|s| s.answered)
-                    .map(|s| s.voltage_v)
-                    .fold(f64::MAX, f64::min),
-            },
-            FaultKind::Communication => EvalFault::CommFailure {
-                detail: detail.to_owned(),
-            },
-            FaultKind::ImuStale => EvalFault::ImuStale,
-            FaultKind::StuckActuator => EvalFault::StuckActuator {
-                actuator: detail
-                    .split_whitespace()
-                    .nth(1)
-                    .and_then(|n| n.parse().ok())
-                    .unwrap_or(0),
-            },
-            FaultKind::HardwareAlert => EvalFault::Other {
-                detail: format!("hardware alert: {detail}"),
-            },
-            FaultKind::Other => EvalFault::Other {
-                detail: detail.to_owned(),
-            },
+    /// Why an evaluation cannot start while cooling down: the overheating fault, or (an
+    /// operator's cool-down) the hottest servo.
+    fn cooling_fault(&self) -> EvalFault {
+        if let Some(f @ Fault::Overheated { .. }) = self.safety.active_fault() {
+            return f.to_eval_fault();
+        }
+        let (i, t) = self
+            .sensed
+            .record
+            .joint_temperature_c
+            .iter()
+            .copied()
+            .enumerate()
+            .fold((0, f64::MIN), |a, (i, t)| if t > a.1 { (i, t) } else { a });
+        EvalFault::Overheated {
+            joint: self.ids[i],
+            temperature_c: t,
         }
     }
 
     /// The first active safety fault, as an evaluation fault.
     fn active_fault(&self) -> Option<EvalFault> {
-        let reason = self.safety.active_reason()?.to_owned();
-        let kind = [
-            FaultKind::Fall,
-            FaultKind::Overheated,
-            FaultKind::Communication,
-            FaultKind::ImuStale,
-            FaultKind::HardwareAlert,
-            FaultKind::Voltage,
-            FaultKind::StuckActuator,
-        ]
-        .into_iter()
-        .find(|k| self.safety.is_active(*k))
-        .unwrap_or(FaultKind::Other);
-        Some(self.eval_fault(kind, &reason))
+        self.safety.active_fault().map(Fault::to_eval_fault)
     }
 
     /// Ends the running job (if any) with `result`.
@@ -619,7 +644,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         })
     }
 
-    /// Configures every servo again after a reboot (as start-up does), torque on.
+    /// Configures every servo again after a reboot (as start-up does); torque stays off.
     fn reconfigure_servos(&mut self) -> Result<(), EvalFault> {
         let s = self.config.servo_settings.clone();
         for (i, &id) in self.ids.iter().enumerate() {
@@ -641,7 +666,6 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             s.slow_move_profile_velocity_rpm,
         )
         .and_then(|()| startup::arm_bus_watchdog(&mut self.tick.bus, &self.ids, s.bus_watchdog_ms))
-        .and_then(|()| startup::torque(&mut self.tick.bus, &self.ids, true))
         .map_err(|e| EvalFault::CommFailure {
             detail: format!("after the reboot: {e}"),
         })
@@ -662,7 +686,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 pose_until_s,
             } => {
                 let start = *start_rad;
-                if self.safety.active_reason().is_some() {
+                if self.safety.active_fault().is_some() {
                     if now >= *clear_until_s {
                         let fault = self.active_fault();
                         self.end_job(Err(fault.unwrap_or(EvalFault::Other {
@@ -691,6 +715,12 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     return;
                 }
                 match *pose_until_s {
+                    // Where the platform puts the robot at its start pose itself (the
+                    // simulator's world reset when the evaluation runs), no approach is needed.
+                    None if self.world_reset.is_some() => {
+                        self.hold_rad = start;
+                        self.end_job(Ok(()));
+                    }
                     None => {
                         *pose_until_s = Some(now + PREPARE_POSE_S);
                         self.hold_rad = start;
@@ -723,8 +753,14 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     let r = self.reconfigure_servos();
                     self.safety.clear(FaultKind::HardwareAlert);
                     if r.is_ok() {
-                        self.hold_rad = self.sensed.record.joint_position_rad;
-                        self.set_mode(Mode::Holding, "servos restarted");
+                        if self.safety.is_active(FaultKind::Overheated) {
+                            // Torque stays off until the servos are cool.
+                            self.set_mode(Mode::CoolingDown, "servos restarted; cooling down");
+                        } else {
+                            self.hold_rad = self.sensed.record.joint_position_rad;
+                            self.torque(true);
+                            self.set_mode(Mode::Holding, "servos restarted");
+                        }
                     }
                     self.end_job(r);
                 }
@@ -800,8 +836,8 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         }
     }
 
-    fn truth_y(&self) -> Option<f64> {
-        self.truth.as_ref().and_then(|f| f()).map(|p| p[1])
+    fn truth_now(&self) -> Option<BodyPose> {
+        self.truth.as_ref().and_then(|f| f())
     }
 
     /// Ends a running walk (event), returning its samples; an evaluation's end, with the
@@ -824,11 +860,15 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         let Mode::Walking(w) = &mut self.mode else {
             return None;
         };
-        let elapsed_s = w.t0_s.map_or(0.0, |t0| self.now_s - t0);
-        let start_y = w.start_y;
+        let elapsed_s = w
+            .t0_tick
+            .map_or(0.0, |t0| ticks_to_s(self.period, self.tick_no - t0));
+        let start_pose = w.start_pose;
         let samples = std::mem::take(&mut w.samples);
         let eval = w.eval.take();
-        let distance_m = start_y.and_then(|y0| self.truth_y().map(|y| y - y0));
+        let distance_m = start_pose
+            .zip(self.truth_now())
+            .map(|(a, b)| SampleRecord::forward_lateral(&a, &b).0);
         self.emit(Event::WalkEnded {
             elapsed_s,
             distance_m,
@@ -940,7 +980,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                         ),
                     );
                 }
-                if let Some(r) = self.safety.active_reason() {
+                if let Some(r) = self.safety.active_fault() {
                     return Self::refuse(ErrorKind::NotAllowed, format!("fault active: {r}"));
                 }
                 if self.job.is_some() {
@@ -954,9 +994,9 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     gait: *gait,
                     complexity,
                     duration_s,
-                    t0_s: None,
-                    approach_until_s: self.now_s + 1.5,
-                    start_y: None,
+                    t0_tick: None,
+                    approach_until_tick: self.tick_no + self.ticks_of(1.5),
+                    start_pose: None,
                     samples: Vec::with_capacity(rate.min(200_000)),
                     eval: None,
                 };
@@ -996,10 +1036,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                         detail: "another job is running".into(),
                     }),
                     Mode::Estopped => Some(EvalFault::EStop),
-                    Mode::CoolingDown => Some(self.eval_fault(
-                        FaultKind::Overheated,
-                        self.reason.as_deref().unwrap_or("cooling down"),
-                    )),
+                    Mode::CoolingDown => Some(self.cooling_fault()),
                     Mode::Walking(_) => Some(EvalFault::Other {
                         detail: "walking".into(),
                     }),
@@ -1019,7 +1056,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                         reset(&self.rest_rad);
                         self.hold_rad = self.rest_rad;
                         let _ = self.tick.drain_imu();
-                        self.fall_grace_until_s = self.now_s + FALL_GRACE_S;
+                        self.fall_grace_until_tick = self.tick_no + self.ticks_of(FALL_GRACE_S);
                     }
                 }
                 // A fall is over once the robot is prepared again (the operator resets it).
@@ -1082,9 +1119,11 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     reset(&start);
                     let _ = self.tick.drain_imu();
                     self.safety.clear(FaultKind::Fall);
-                    self.fall_grace_until_s = self.now_s + FALL_GRACE_S;
+                    self.fall_grace_until_tick = self.tick_no + self.ticks_of(FALL_GRACE_S);
                 }
                 self.hold_rad = start;
+                // The evaluation's periodic reads count from here (see `phase_tick`).
+                self.phase_tick = self.tick_no;
                 self.profile(true);
                 let period_s = self.config.control.period().as_secs_f64();
                 let n = ((spec.timeout_s / period_s).ceil() as usize).saturating_add(8);
@@ -1092,13 +1131,12 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     gait: *gait,
                     complexity: 0.0,
                     duration_s: spec.timeout_s,
-                    t0_s: None,
-                    approach_until_s: self.now_s + SETTLE_S,
-                    start_y: None,
+                    t0_tick: None,
+                    approach_until_tick: self.tick_no + self.ticks_of(SETTLE_S),
+                    start_pose: None,
                     samples: Vec::with_capacity(n.min(200_000)),
                     eval: Some(EvalRun {
                         distance_m: stop_at_distance.then_some(spec.distance_m),
-                        start_xy: None,
                         label,
                         done,
                     }),
@@ -1145,7 +1183,20 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 Ok(now)
             }
             Command::RehomeActuators { done } => {
-                self.end_walk("re-home actuators");
+                let refused = match self.mode {
+                    _ if self.job.is_some() => Some(EvalFault::Other {
+                        detail: "another job is running".into(),
+                    }),
+                    Mode::Estopped => Some(EvalFault::EStop),
+                    Mode::Walking(_) => Some(EvalFault::Other {
+                        detail: "walking: stop first".into(),
+                    }),
+                    _ => None,
+                };
+                if let Some(fault) = refused {
+                    let _ = done.try_send(Err(fault));
+                    return Ok(now);
+                }
                 if let Err(e) = self.board.home(&mut self.tick.bus, ChannelSet::ALL) {
                     let _ = done.try_send(Err(EvalFault::CommFailure {
                         detail: format!("actuator board: {e}"),
@@ -1251,7 +1302,10 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             }
         );
         let held = self.mode.torque_on();
-        self.fault(FaultKind::Communication, detail);
+        self.fault(Fault::Communication {
+            servo: tripped.first().copied(),
+            detail,
+        });
         if held {
             // The servos stopped where they were: hold there (the last goal may be far ahead).
             for i in 0..JOINT_COUNT {
@@ -1262,8 +1316,10 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         }
     }
 
-    fn fault(&mut self, kind: FaultKind, detail: String) {
-        let eval_fault = self.eval_fault(kind, &detail);
+    fn fault(&mut self, fault: Fault) {
+        let kind = fault.kind();
+        let detail = fault.to_string();
+        let eval_fault = fault.to_eval_fault();
         let invalidated = self
             .end_walk_with(&format!("fault: {detail}"), Some(eval_fault.clone()))
             .is_some();
@@ -1282,6 +1338,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             detail: detail.clone(),
             evaluation_invalidated: invalidated,
             tick: self.tick_no,
+            cause: Some(fault),
         });
         match kind {
             // Torque is off while cooling down, and the cool-down must end first (a robot
@@ -1302,7 +1359,14 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             }
             FaultKind::Overheated => {
                 self.torque(false);
-                self.set_mode(Mode::CoolingDown, &detail);
+                if matches!(self.mode, Mode::Estopped) {
+                    // The e-stop stays latched; the overheating stays active (torque on is
+                    // refused) until the servos are cool.
+                    self.reason = Some(detail);
+                    self.publish();
+                } else {
+                    self.set_mode(Mode::CoolingDown, &detail);
+                }
             }
             _ => {
                 if self.mode.torque_on() {
@@ -1327,6 +1391,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 detail: "e-stop".into(),
                 evaluation_invalidated: true,
                 tick: self.tick_no,
+                cause: None,
             });
         }
         if done {
@@ -1362,8 +1427,10 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         self.shared.estops_done.fetch_add(1, Ordering::SeqCst);
     }
 
-    /// One tick. Returns false when the loop should end.
-    fn step(&mut self) -> bool {
+    /// One tick (see the [module docs](self)): the daemon's loop thread calls it at the wall
+    /// clock's pace, the in-process simulated evaluator whenever it waits for a job. Returns
+    /// false when the loop should end.
+    pub fn step(&mut self) -> bool {
         let time = self.clock.wait();
         let started = Instant::now();
         self.tick_no += 1;
@@ -1408,7 +1475,8 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         findings.clear();
         self.safety.check(t_s, &self.sensed, &mut findings);
         let board_every = if self.lengths_moving { 10 } else { 50 };
-        if self.tick_no.is_multiple_of(board_every) {
+        let phase = self.tick_no.wrapping_sub(self.phase_tick);
+        if phase.is_multiple_of(board_every) {
             match self.board.read_status(&mut self.tick.bus) {
                 Ok(status) => {
                     self.safety.check_board(&status, &mut findings);
@@ -1437,11 +1505,10 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     tracing::warn!("{w}");
                     self.emit(Event::Warning { detail: w });
                 }
-                Finding::Fault {
-                    kind: FaultKind::Fall,
-                    ..
-                } if t_s < self.fall_grace_until_s => self.safety.clear(FaultKind::Fall),
-                Finding::Fault { kind, detail } => self.fault(kind, detail),
+                Finding::Fault(Fault::Fall { .. }) if self.tick_no < self.fall_grace_until_tick => {
+                    self.safety.clear(FaultKind::Fall)
+                }
+                Finding::Fault(fault) => self.fault(fault),
             }
         }
         self.findings = findings;
@@ -1450,8 +1517,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         self.prev_tick_t_s = Some(t_s);
         let watchdog_s = f64::from(self.config.servo_settings.bus_watchdog_ms) / 1000.0;
         if watchdog_s > 0.0
-            && (gap_s >= 0.5 * watchdog_s
-                || self.tick_no.is_multiple_of(WATCHDOG_CHECK_EVERY_TICKS))
+            && (gap_s >= 0.5 * watchdog_s || phase.is_multiple_of(WATCHDOG_CHECK_EVERY_TICKS))
         {
             self.check_bus_watchdog(gap_s);
         }
@@ -1465,7 +1531,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         }
         self.run_job();
         // 5. Goals.
-        let goals = self.goals(t_s);
+        let goals = self.goals();
         if let Err(e) = self.tick.write_goals(&goals) {
             tracing::warn!(error = %e, "goal write failed");
         }
@@ -1479,7 +1545,9 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
     }
 
     /// The goals of this tick by mode (the walk's end and its samples included).
-    fn goals(&mut self, t_s: f64) -> [f64; JOINT_COUNT] {
+    fn goals(&mut self) -> [f64; JOINT_COUNT] {
+        let tick_no = self.tick_no;
+        let period = self.period;
         let present = self.sensed.record.joint_position_rad;
         let answered: [bool; JOINT_COUNT] = std::array::from_fn(|i| self.sensed.servos[i].answered);
         let last = self.tick.last_goal_ticks_rad();
@@ -1490,7 +1558,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             Mode::Holding => self.hold_rad,
             Mode::Walking(w) => {
                 let mut targets = JointTargets::default();
-                match w.t0_s {
+                match w.t0_tick {
                     None => {
                         w.gait.targets(0.0, &mut targets);
                         let near = present
@@ -1498,13 +1566,9 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                             .zip(targets.joints_rad.iter())
                             .all(|(q, g)| (q - g).abs() < 0.05);
                         // An evaluation settles at its start pose for the whole approach.
-                        if (near && w.eval.is_none()) || t_s >= w.approach_until_s {
-                            w.t0_s = Some(t_s);
-                            let truth = self.truth.as_ref().and_then(|f| f());
-                            w.start_y = truth.map(|p| p[1]);
-                            if let Some(e) = &mut w.eval {
-                                e.start_xy = truth.map(|p| [p[0], p[1]]);
-                            }
+                        if (near && w.eval.is_none()) || tick_no >= w.approach_until_tick {
+                            w.t0_tick = Some(tick_no);
+                            w.start_pose = self.truth.as_ref().and_then(|f| f());
                             let s = &self.config.servo_settings;
                             // With the slow-move profile still set the gait would be smoothed
                             // out of shape: not a walk worth scoring.
@@ -1518,17 +1582,19 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                         }
                     }
                     Some(t0) => {
-                        let gt = t_s - t0;
+                        let gt = ticks_to_s(period, tick_no - t0);
                         w.gait.targets(gt, &mut targets);
                         let mut forward = None;
                         if w.samples.len() < w.samples.capacity() {
                             let mut r = self.sensed.record.clone();
                             r.time_s = gt;
-                            if let Some([x0, y0]) = w.eval.as_ref().and_then(|e| e.start_xy) {
+                            if let Some(start) = w.start_pose {
                                 if let Some(p) = self.truth.as_ref().and_then(|f| f()) {
-                                    r.forward_m = Some(p[1] - y0);
-                                    r.lateral_m = Some(p[0] - x0);
-                                    forward = Some(p[1] - y0);
+                                    let (f, l) = SampleRecord::forward_lateral(&start, &p);
+                                    r.forward_m = Some(f);
+                                    r.lateral_m = Some(l);
+                                    r.body_pose = Some(p);
+                                    forward = Some(f);
                                 }
                             }
                             w.samples.push(r);
@@ -1555,10 +1621,10 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             self.set_mode(Mode::Holding, "walk done");
         }
         if let Some(e) = profile_failed {
-            self.fault(
-                FaultKind::Communication,
-                format!("setting the walking profile velocity failed: {e}"),
-            );
+            self.fault(Fault::Communication {
+                servo: None,
+                detail: format!("setting the walking profile velocity failed: {e}"),
+            });
             return self.hold_rad;
         }
         goals
@@ -1586,7 +1652,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         let walk = match &self.mode {
             Mode::Walking(w) => Some(WalkStatus {
                 complexity: w.complexity,
-                elapsed_s: w.t0_s.map_or(0.0, |t0| self.now_s - t0),
+                elapsed_s: w.t0_tick.map_or(0.0, |t0| self.ticks_s(self.tick_no - t0)),
                 duration_s: w.duration_s,
                 evaluation: w.eval.as_ref().map(|e| e.label.clone()),
             }),
@@ -1619,6 +1685,31 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             .status
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner) = report;
+    }
+
+    /// Says the loop no longer runs without its shutdown sequence: for a loop stepped by its
+    /// owner (the in-process simulated robot), whose end is not an abnormal one.
+    pub fn release(&self) {
+        self.shared.running.store(false, Ordering::SeqCst);
+    }
+
+    /// The latest status snapshot.
+    pub fn status(&self) -> StatusReport {
+        self.shared
+            .status
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone()
+    }
+
+    /// The number of the last tick run.
+    pub fn tick_no(&self) -> u64 {
+        self.tick_no
+    }
+
+    /// The tick's devices (to read what they last saw and wrote).
+    pub fn control_tick(&self) -> &ControlTick<S, I> {
+        &self.tick
     }
 
     /// Runs until [`Command::Shutdown`] (or every command sender is gone): then the rest pose

@@ -1,5 +1,9 @@
-//! [`DaemonEvaluator`]: the supervisor's [`Evaluator`] in the daemon, driving the robot through
-//! the control loop's commands (the devices never leave the loop's thread).
+//! [`LoopEvaluator`]: the supervisor's [`Evaluator`] driving the robot through the control
+//! loop's commands — the one way evaluations run, on the robot and in simulation. How it waits
+//! for the loop is its [`LoopDriver`]: [`OnLoopThread`] in the daemon (the loop runs on its own
+//! thread at the wall clock's pace; the devices never leave that thread), [`SteppedLoop`] in
+//! the in-process simulated evaluator (it steps the loop itself, tick by tick on simulated time,
+//! while it waits). [`DaemonEvaluator`] is the daemon's.
 //!
 //! - **prepare**: [`Command::PrepareEvaluation`] — the loop waits briefly for a transient fault
 //!   to clear, sets the leg lengths of the genotype (with morphology) and waits for the
@@ -19,35 +23,214 @@
 //! [`EvalFault::Interrupted`] at once.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError};
+use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, TryRecvError};
 use std::sync::Arc;
 use std::time::Duration;
 
-use super::control_loop::{Command, CommandSender};
-use super::service::send_command;
+use super::control_loop::{send_command, Command, CommandSender, ControlLoop, Envelope};
 use crate::gait::{Complexity, Gait, Genotype, LegExtensions};
 use crate::supervisor::{
     EvalFault, EvalSpec, EvaluationOutcome, Evaluator, ExperimentConfig, PositionSource,
 };
+use crate::transport::Transport;
 
-/// Longest wall-clock wait for a preparation or a maintenance job (the actuators move at
-/// 1 mm/s; a cool-down can take minutes).
+/// Longest wait for a preparation or a maintenance job (the actuators move at 1 mm/s; a
+/// cool-down can take minutes): wall time on the loop thread, loop time when stepped.
 pub const JOB_TIMEOUT: Duration = Duration::from_secs(30 * 60);
 
-/// The robot of a daemon-run experiment (see the [module docs](self)).
-#[derive(Debug)]
-pub struct DaemonEvaluator {
+/// How an evaluator hands the loop a command and waits for a job's answer.
+pub trait LoopDriver {
+    /// Sends `command` and waits until the loop took it.
+    ///
+    /// # Errors
+    /// The loop refused it, or is gone.
+    fn command(&mut self, command: Command) -> Result<(), EvalFault>;
+
+    /// Waits at most `limit` for the job answered on `rx`.
+    ///
+    /// # Errors
+    /// The job's fault, a timeout, or the loop is gone ([`EvalFault::Interrupted`]).
+    fn wait<T>(
+        &mut self,
+        rx: &Receiver<Result<T, EvalFault>>,
+        limit: Duration,
+    ) -> Result<T, EvalFault>;
+}
+
+fn loop_refused(message: &str) -> EvalFault {
+    EvalFault::CommFailure {
+        detail: format!("control loop: {message}"),
+    }
+}
+
+fn timed_out(limit: Duration) -> EvalFault {
+    EvalFault::Other {
+        detail: format!("the control loop did not finish within {limit:?}"),
+    }
+}
+
+/// The daemon's driver: the loop runs on its own thread; wait on the channels (wall clock).
+#[derive(Debug, Clone)]
+pub struct OnLoopThread {
     commands: CommandSender,
-    complexity: Complexity,
-    morphology: bool,
-    stop_at_distance: bool,
-    experiment: String,
+}
+
+impl OnLoopThread {
+    /// A driver over the running loop's command channel.
+    pub fn new(commands: CommandSender) -> Self {
+        Self { commands }
+    }
+}
+
+impl LoopDriver for OnLoopThread {
+    fn command(&mut self, command: Command) -> Result<(), EvalFault> {
+        send_command(&self.commands, command)
+            .map(|_| ())
+            .map_err(|e| loop_refused(&e.message))
+    }
+
+    fn wait<T>(
+        &mut self,
+        rx: &Receiver<Result<T, EvalFault>>,
+        limit: Duration,
+    ) -> Result<T, EvalFault> {
+        match rx.recv_timeout(limit) {
+            Ok(r) => r,
+            Err(RecvTimeoutError::Timeout) => Err(timed_out(limit)),
+            Err(RecvTimeoutError::Disconnected) => Err(EvalFault::Interrupted),
+        }
+    }
+}
+
+/// The in-process driver: nobody else runs the loop, so waiting is stepping it, one tick at a
+/// time on its (simulated) clock, until the answer is there or `limit` of loop time passed.
+pub struct SteppedLoop<S: Transport, I: Transport> {
+    control: ControlLoop<S, I>,
+    commands: CommandSender,
+    period: Duration,
+}
+
+impl<S: Transport, I: Transport> std::fmt::Debug for SteppedLoop<S, I> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SteppedLoop")
+            .field("period", &self.period)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<S: Transport, I: Transport> SteppedLoop<S, I> {
+    /// A driver stepping `control`, whose commands arrive from `commands`, at `period`.
+    pub fn new(control: ControlLoop<S, I>, commands: CommandSender, period: Duration) -> Self {
+        Self {
+            control,
+            commands,
+            period,
+        }
+    }
+
+    /// The loop (to look at it between jobs).
+    pub fn control(&self) -> &ControlLoop<S, I> {
+        &self.control
+    }
+
+    /// The loop, mutable (to step it between jobs).
+    pub fn control_mut(&mut self) -> &mut ControlLoop<S, I> {
+        &mut self.control
+    }
+
+    fn limit_ticks(&self, limit: Duration) -> u64 {
+        let p = self.period.as_nanos().max(1);
+        u64::try_from(limit.as_nanos() / p).unwrap_or(u64::MAX)
+    }
+}
+
+impl<S: Transport, I: Transport> Drop for SteppedLoop<S, I> {
+    fn drop(&mut self) {
+        self.control.release();
+    }
+}
+
+impl<S: Transport, I: Transport> LoopDriver for SteppedLoop<S, I> {
+    fn command(&mut self, command: Command) -> Result<(), EvalFault> {
+        let (ack, acked) = sync_channel(1);
+        self.commands
+            .try_send(Envelope { command, ack })
+            .map_err(|_| loop_refused("its command queue is full"))?;
+        // The loop takes its commands at the start of a tick.
+        if !self.control.step() {
+            return Err(EvalFault::Interrupted);
+        }
+        match acked.try_recv() {
+            Ok(Ok(_)) => Ok(()),
+            Ok(Err(e)) => Err(loop_refused(&e.message)),
+            Err(_) => Err(loop_refused("the command was not taken")),
+        }
+    }
+
+    fn wait<T>(
+        &mut self,
+        rx: &Receiver<Result<T, EvalFault>>,
+        limit: Duration,
+    ) -> Result<T, EvalFault> {
+        for _ in 0..=self.limit_ticks(limit) {
+            match rx.try_recv() {
+                Ok(r) => return r,
+                Err(TryRecvError::Disconnected) => return Err(EvalFault::Interrupted),
+                Err(TryRecvError::Empty) => {}
+            }
+            if !self.control.step() {
+                return Err(EvalFault::Interrupted);
+            }
+        }
+        rx.try_recv().unwrap_or_else(|_| Err(timed_out(limit)))
+    }
+}
+
+/// What a [`LoopEvaluator`] evaluates: the experiment's settings it needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvaluationSettings {
+    /// Gait complexity.
+    pub complexity: Complexity,
+    /// Leg lengths from the genotype (the actuators move before each evaluation).
+    pub morphology: bool,
+    /// End a walk at the distance by the ground truth (the simulator's position source).
+    pub stop_at_distance: bool,
+    /// For the status: the experiment.
+    pub label: String,
+}
+
+impl EvaluationSettings {
+    /// The settings of `config`.
+    ///
+    /// # Errors
+    /// A complexity outside [0, 1].
+    pub fn of(config: &ExperimentConfig) -> Result<Self, EvalFault> {
+        let complexity = Complexity::new(config.complexity).map_err(|e| EvalFault::Other {
+            detail: e.to_string(),
+        })?;
+        Ok(Self {
+            complexity,
+            morphology: config.morphology,
+            stop_at_distance: config.position_source == PositionSource::SimGroundTruth,
+            label: config.id.clone(),
+        })
+    }
+}
+
+/// The robot of an experiment, through the control loop (see the [module docs](self)).
+#[derive(Debug)]
+pub struct LoopEvaluator<D: LoopDriver> {
+    driver: D,
+    settings: EvaluationSettings,
     stopping: Arc<AtomicBool>,
     gait: Option<(Vec<f64>, Gait)>,
 }
 
+/// The daemon's evaluator: the loop on its own thread.
+pub type DaemonEvaluator = LoopEvaluator<OnLoopThread>;
+
 impl DaemonEvaluator {
-    /// An evaluator for `config` over the loop's command channel.
+    /// An evaluator for `config` over the running loop's command channel.
     ///
     /// # Errors
     /// A complexity outside [0, 1].
@@ -56,18 +239,33 @@ impl DaemonEvaluator {
         config: &ExperimentConfig,
         stopping: Arc<AtomicBool>,
     ) -> Result<Self, EvalFault> {
-        let complexity = Complexity::new(config.complexity).map_err(|e| EvalFault::Other {
-            detail: e.to_string(),
-        })?;
-        Ok(Self {
-            commands,
-            complexity,
-            morphology: config.morphology,
-            stop_at_distance: config.position_source == PositionSource::SimGroundTruth,
-            experiment: config.id.clone(),
+        Ok(LoopEvaluator::with_driver(
+            OnLoopThread::new(commands),
+            EvaluationSettings::of(config)?,
+            stopping,
+        ))
+    }
+}
+
+impl<D: LoopDriver> LoopEvaluator<D> {
+    /// An evaluator with `settings` through `driver`.
+    pub fn with_driver(driver: D, settings: EvaluationSettings, stopping: Arc<AtomicBool>) -> Self {
+        Self {
+            driver,
+            settings,
             stopping,
             gait: None,
-        })
+        }
+    }
+
+    /// The driver.
+    pub fn driver(&self) -> &D {
+        &self.driver
+    }
+
+    /// The driver, mutable.
+    pub fn driver_mut(&mut self) -> &mut D {
+        &mut self.driver
     }
 
     /// The flag that, once set, makes every call return [`EvalFault::Interrupted`].
@@ -83,7 +281,12 @@ impl DaemonEvaluator {
         }
     }
 
-    fn gait_of(&mut self, genotype: &[f64]) -> Result<Gait, EvalFault> {
+    /// The gait of `genotype` at this evaluator's complexity: the one construction of a gait
+    /// from a genotype, on the robot and in simulation.
+    ///
+    /// # Errors
+    /// A genotype the gait refuses.
+    pub fn gait_of(&mut self, genotype: &[f64]) -> Result<Gait, EvalFault> {
         if let Some((g, gait)) = &self.gait {
             if g == genotype {
                 return Ok(*gait);
@@ -92,48 +295,50 @@ impl DaemonEvaluator {
         let g = Genotype::from_slice(genotype).map_err(|e| EvalFault::Other {
             detail: format!("genotype: {e}"),
         })?;
-        let gait = Gait::new(&g, self.complexity, LegExtensions::default());
+        let gait = Gait::new(&g, self.settings.complexity, LegExtensions::default());
         self.gait = Some((genotype.to_vec(), gait));
         Ok(gait)
     }
 
-    fn send(&self, command: Command) -> Result<(), EvalFault> {
-        send_command(&self.commands, command)
-            .map(|_| ())
-            .map_err(|e| EvalFault::CommFailure {
-                detail: format!("control loop: {}", e.message),
-            })
-    }
-
-    fn wait<T>(
-        &self,
-        rx: &Receiver<Result<T, EvalFault>>,
-        timeout: Duration,
-    ) -> Result<T, EvalFault> {
-        match rx.recv_timeout(timeout) {
-            Ok(r) => r,
-            Err(RecvTimeoutError::Timeout) => Err(EvalFault::Other {
-                detail: format!("the control loop did not finish within {timeout:?}"),
-            }),
-            Err(RecvTimeoutError::Disconnected) => Err(EvalFault::Interrupted),
-        }
+    /// Hands the loop the evaluation of `genotype` (its walk, after the reset) without waiting
+    /// for it: its samples or fault arrive on the returned channel.
+    ///
+    /// # Errors
+    /// A genotype the gait refuses, the loop refused the command, or the evaluator is stopping.
+    pub fn begin_evaluation(
+        &mut self,
+        genotype: &[f64],
+        spec: &EvalSpec,
+    ) -> Result<Receiver<Result<Vec<crate::supervisor::SampleRecord>, EvalFault>>, EvalFault> {
+        self.check_stopping()?;
+        let gait = self.gait_of(genotype)?;
+        let (done, rx) = sync_channel(1);
+        self.driver.command(Command::RunEvaluation {
+            gait: Box::new(gait),
+            spec: *spec,
+            stop_at_distance: self.settings.stop_at_distance,
+            label: self.settings.label.clone(),
+            done,
+        })?;
+        Ok(rx)
     }
 
     fn job(
-        &self,
+        &mut self,
         make: impl FnOnce(super::control_loop::JobDone) -> Command,
     ) -> Result<(), EvalFault> {
         self.check_stopping()?;
         let (done, rx) = sync_channel(1);
-        self.send(make(done))?;
-        self.wait(&rx, JOB_TIMEOUT)
+        self.driver.command(make(done))?;
+        self.driver.wait(&rx, JOB_TIMEOUT)
     }
 }
 
-impl Evaluator for DaemonEvaluator {
+impl<D: LoopDriver> Evaluator for LoopEvaluator<D> {
     fn prepare(&mut self, genotype: &[f64], _spec: &EvalSpec) -> Result<(), EvalFault> {
         let gait = self.gait_of(genotype)?;
         let lengths_mm = self
+            .settings
             .morphology
             .then(|| gait.extensions().channel_lengths_mm());
         self.job(|done| Command::PrepareEvaluation {
@@ -148,22 +353,13 @@ impl Evaluator for DaemonEvaluator {
         genotype: &[f64],
         spec: &EvalSpec,
     ) -> Result<EvaluationOutcome, EvalFault> {
-        self.check_stopping()?;
-        let gait = self.gait_of(genotype)?;
-        let phenotype = gait.params().phenotype_json();
-        let (done, rx) = sync_channel(1);
-        self.send(Command::RunEvaluation {
-            gait: Box::new(gait),
-            spec: *spec,
-            stop_at_distance: self.stop_at_distance,
-            label: self.experiment.clone(),
-            done,
-        })?;
+        let rx = self.begin_evaluation(genotype, spec)?;
+        let phenotype = self.gait_of(genotype)?.params().phenotype_json();
         // At real time the walk takes the timeout; a margin for a slow loop.
         // The experiment's validation bounds the timeout; never panic on it all the same.
         let timeout = Duration::try_from_secs_f64(spec.timeout_s * 4.0 + 60.0)
             .unwrap_or(Duration::from_secs(3600));
-        match self.wait(&rx, timeout) {
+        match self.driver.wait(&rx, timeout) {
             Ok(samples) => Ok(EvaluationOutcome {
                 samples,
                 fell: false,

@@ -8,6 +8,7 @@ pub mod api;
 pub mod client;
 pub mod control_loop;
 pub mod evaluator;
+pub mod fault;
 pub mod notify;
 pub mod operator;
 pub mod run;

@@ -15,7 +15,7 @@ use super::control_loop::{
 use super::service::DaemonService;
 use super::startup::{self, StartupError, StartupOptions};
 use crate::config::{DaemonConfig, ImuBaud};
-use crate::control::{ControlTick, SafetyLimits as TickLimits};
+use crate::control::ControlTick;
 use crate::dynamixel::{BusConfig, DynamixelBus};
 use crate::imu::{serial_baud_switch, Mti30, MtiOptions};
 use crate::robot::Calibration;
@@ -158,42 +158,67 @@ pub(super) fn imu_problem(config: &DaemonConfig, e: &crate::imu::ImuError) -> St
     }
 }
 
-fn tick_limits(config: &DaemonConfig) -> TickLimits {
-    TickLimits {
-        stop_temperature_c: config.limits.temperature_stop_c,
-        max_tilt_rad: config.limits.tilt_limit_deg.to_radians(),
-    }
+/// What a control loop is built from besides its devices: where it reports (status, events)
+/// and where its commands come from, its clock, and the platform's hooks.
+pub struct LoopParts {
+    /// Which backend the loop runs on, for the status ("hardware", "sim").
+    pub backend: &'static str,
+    /// The status snapshot, tick counter and e-stop flags shared with the service.
+    pub shared: Arc<Shared>,
+    /// Where the loop's events go.
+    pub events: tokio::sync::broadcast::Sender<super::api::Event>,
+    /// The loop's commands.
+    pub commands: super::control_loop::CommandReceiver,
+    /// The trunk's ground truth, on the simulator.
+    pub truth: Option<GroundTruth>,
+    /// Puts the robot at a pose, on the simulator.
+    pub world_reset: Option<WorldReset>,
 }
 
-/// Start-up on this thread, then the loop; `Ok` is sent on `ready` once start-up finished.
-#[allow(clippy::too_many_arguments)]
-pub(super) fn start_and_run<S: Transport, I: Transport>(
+/// The state shared between a control loop and whoever watches it, before start-up.
+pub fn loop_shared(backend: &str, config: &DaemonConfig, signals: Signals) -> Arc<Shared> {
+    Arc::new(Shared {
+        status: Mutex::new(initial_status(backend, config.control.loop_rate_hz)),
+        tick: AtomicU64::new(0),
+        estop: AtomicBool::new(false),
+        estop_signal: signals.estop,
+        terminate_signal: signals.terminate,
+        estop_requested_tick: AtomicU64::new(0),
+        estops_done: AtomicU64::new(0),
+        estop_effective_tick: AtomicU64::new(0),
+        running: AtomicBool::new(true),
+    })
+}
+
+/// Start-up on this thread (bring-up, slowly to the rest pose, the slow-move profile and the bus
+/// watchdog), then the control loop over the brought-up devices, not yet running: the daemon's
+/// thread runs it at the wall clock's pace, the in-process simulated evaluator steps it.
+///
+/// # Errors
+/// Why start-up failed (torque is off then).
+pub fn start_loop<S: Transport, I: Transport>(
     bus: DynamixelBus<S>,
     open_imu: impl FnOnce() -> Result<Mti30<I>, (String, String)>,
     config: DaemonConfig,
     calibration: Calibration,
     make_clock: impl FnOnce() -> LoopClock,
     wait: &mut dyn FnMut(Duration),
-    backend: &'static str,
-    shared: Arc<Shared>,
-    events: tokio::sync::broadcast::Sender<super::api::Event>,
-    commands: super::control_loop::CommandReceiver,
-    truth: Option<GroundTruth>,
-    world_reset: Option<WorldReset>,
-    ready: std::sync::mpsc::SyncSender<Result<(), StartupError>>,
-) {
+    parts: LoopParts,
+) -> Result<ControlLoop<S, I>, StartupError> {
+    let LoopParts {
+        backend,
+        shared,
+        events,
+        commands,
+        truth,
+        world_reset,
+    } = parts;
     let mut options = options_of(&config);
     // SIGUSR1 works from the moment torque goes on (the socket is not up yet).
     options.estop = Some(shared.estop_signal.clone());
     options.terminate = Some(shared.terminate_signal.clone());
-    let devices = match startup::bring_up(bus, open_imu, &calibration, &options, wait) {
-        Ok(d) => d,
-        Err(e) => {
-            let _ = ready.send(Err(e));
-            return;
-        }
-    };
-    let mut tick = ControlTick::new(devices.bus, devices.imu, calibration, tick_limits(&config));
+    let devices = startup::bring_up(bus, open_imu, &calibration, &options, wait)?;
+    let mut tick = ControlTick::new(devices.bus, devices.imu, calibration);
     let port = tick.bus.transport().name().to_owned();
     let ids = tick.servo_ids();
     let estop = shared.estop_signal.clone();
@@ -216,8 +241,7 @@ pub(super) fn start_and_run<S: Transport, I: Transport>(
     if terminate.load(std::sync::atomic::Ordering::SeqCst) && !devices.estopped {
         tracing::warn!("SIGTERM/SIGINT during start-up: torque off");
         let _ = startup::torque(&mut tick.bus, &ids, false);
-        let _ = ready.send(Err(StartupError::Interrupted));
-        return;
+        return Err(StartupError::Interrupted);
     }
     if estop.load(std::sync::atomic::Ordering::SeqCst) {
         // Torque off now; the loop latches the e-stop at its first tick (the flag stays set).
@@ -229,11 +253,10 @@ pub(super) fn start_and_run<S: Transport, I: Transport>(
         Ok(false) => tracing::warn!("rest pose not reached; holding the present goals"),
         Err(e) => {
             let _ = startup::torque(&mut tick.bus, &ids, false);
-            let _ = ready.send(Err(StartupError::Bus {
+            return Err(StartupError::Bus {
                 port,
                 problem: format!("moving to the rest pose: {e}"),
-            }));
-            return;
+            });
         }
     }
     if let Err(e) = startup::set_profile_velocity(
@@ -245,14 +268,13 @@ pub(super) fn start_and_run<S: Transport, I: Transport>(
         startup::arm_bus_watchdog(&mut tick.bus, &ids, config.servo_settings.bus_watchdog_ms)
     }) {
         let _ = startup::torque(&mut tick.bus, &ids, false);
-        let _ = ready.send(Err(StartupError::Bus {
+        return Err(StartupError::Bus {
             port,
             problem: format!("arming the bus watchdog: {e}"),
-        }));
-        return;
+        });
     }
     let _ = tick.drain_imu();
-    let lp = ControlLoop::new(
+    Ok(ControlLoop::new(
         tick,
         devices.board,
         make_clock(),
@@ -263,9 +285,31 @@ pub(super) fn start_and_run<S: Transport, I: Transport>(
         commands,
         truth,
     )
-    .with_world_reset(world_reset);
-    let _ = ready.send(Ok(()));
-    lp.run();
+    .with_world_reset(world_reset))
+}
+
+/// [`start_loop`] on this thread, then the loop until it ends; `Ok` is sent on `ready` once
+/// start-up finished.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn start_and_run<S: Transport, I: Transport>(
+    bus: DynamixelBus<S>,
+    open_imu: impl FnOnce() -> Result<Mti30<I>, (String, String)>,
+    config: DaemonConfig,
+    calibration: Calibration,
+    make_clock: impl FnOnce() -> LoopClock,
+    wait: &mut dyn FnMut(Duration),
+    parts: LoopParts,
+    ready: std::sync::mpsc::SyncSender<Result<(), StartupError>>,
+) {
+    match start_loop(bus, open_imu, config, calibration, make_clock, wait, parts) {
+        Ok(lp) => {
+            let _ = ready.send(Ok(()));
+            lp.run();
+        }
+        Err(e) => {
+            let _ = ready.send(Err(e));
+        }
+    }
 }
 
 pub(super) struct Parts {
@@ -276,17 +320,7 @@ pub(super) struct Parts {
 }
 
 pub(super) fn parts(backend: &str, config: &DaemonConfig, signals: Signals) -> Parts {
-    let shared = Arc::new(Shared {
-        status: Mutex::new(initial_status(backend, config.control.loop_rate_hz)),
-        tick: AtomicU64::new(0),
-        estop: AtomicBool::new(false),
-        estop_signal: signals.estop,
-        terminate_signal: signals.terminate,
-        estop_requested_tick: AtomicU64::new(0),
-        estops_done: AtomicU64::new(0),
-        estop_effective_tick: AtomicU64::new(0),
-        running: AtomicBool::new(true),
-    });
+    let shared = loop_shared(backend, config, signals);
     let (events, _) = tokio::sync::broadcast::channel(1024);
     let (tx, commands) = super::control_loop::command_channel();
     let service = Arc::new(
@@ -361,12 +395,14 @@ impl Daemon {
                     calibration,
                     move || LoopClock::wall(period),
                     &mut std::thread::sleep,
-                    "hardware",
-                    shared2,
-                    events,
-                    commands,
-                    None,
-                    None,
+                    LoopParts {
+                        backend: "hardware",
+                        shared: shared2,
+                        events,
+                        commands,
+                        truth: None,
+                        world_reset: None,
+                    },
                     ready_tx,
                 );
             })

@@ -17,6 +17,7 @@
 //! What to do about a fault (hold, torque off) is the control loop's business.
 
 use super::api::FaultKind;
+use super::fault::Fault;
 use crate::actuators::BoardStatus;
 use crate::config::SafetyLimits as LimitsConfig;
 use crate::control::Sensed;
@@ -28,12 +29,7 @@ pub enum Finding {
     /// Worth telling; nothing stops.
     Warning(String),
     /// A safety fault that just started.
-    Fault {
-        /// The class.
-        kind: FaultKind,
-        /// What exactly.
-        detail: String,
-    },
+    Fault(Fault),
 }
 
 const KINDS: usize = 8;
@@ -61,7 +57,7 @@ pub struct Safety {
     warm_c: [Option<f64>; JOINT_COUNT],
     comm_failures: u32,
     last_imu_s: Option<f64>,
-    active: [Option<String>; KINDS],
+    active: [Option<Fault>; KINDS],
 }
 
 /// How far below the warning temperature a servo must cool before its warning clears, °C.
@@ -104,16 +100,13 @@ impl Safety {
         self.comm_failures
     }
 
-    fn set(&mut self, kind: FaultKind, condition: Option<String>, out: &mut Vec<Finding>) {
+    fn set(&mut self, kind: FaultKind, condition: Option<Fault>, out: &mut Vec<Finding>) {
         let s = slot(kind);
         match condition {
-            Some(detail) => {
+            Some(fault) => {
                 if self.active[s].is_none() {
-                    out.push(Finding::Fault {
-                        kind,
-                        detail: detail.clone(),
-                    });
-                    self.active[s] = Some(detail);
+                    out.push(Finding::Fault(fault.clone()));
+                    self.active[s] = Some(fault);
                 }
             }
             None => self.active[s] = None,
@@ -125,9 +118,21 @@ impl Safety {
         self.active[slot(kind)].is_some()
     }
 
-    /// The first active fault, for refusing a walk.
-    pub fn active_reason(&self) -> Option<&str> {
-        self.active.iter().flatten().next().map(String::as_str)
+    /// The first active fault (for refusing a walk), in the order: fall, overheating,
+    /// communication, stale IMU, hardware alert, voltage, stuck actuator, other.
+    pub fn active_fault(&self) -> Option<&Fault> {
+        [
+            FaultKind::Fall,
+            FaultKind::Overheated,
+            FaultKind::Communication,
+            FaultKind::ImuStale,
+            FaultKind::HardwareAlert,
+            FaultKind::Voltage,
+            FaultKind::StuckActuator,
+            FaultKind::Other,
+        ]
+        .into_iter()
+        .find_map(|k| self.active[slot(k)].as_ref())
     }
 
     /// Checks one tick sensed at loop time `now_s`; appends what it found to `out`.
@@ -141,21 +146,30 @@ impl Safety {
         }
         let comm =
             (self.comm_failures >= self.limits.max_consecutive_comm_failures.max(1)).then(|| {
-                let what = sensed.bus_error.clone().unwrap_or_else(|| {
-                    let (i, s) = sensed
-                        .servos
-                        .iter()
-                        .enumerate()
-                        .find(|(_, s)| !s.answered)
-                        .map_or((0, None), |(i, s)| (i, s.failure.clone()));
-                    format!(
-                        "servo {} ({}): {}",
-                        self.ids[i],
-                        Joint::ALL[i],
-                        s.unwrap_or_else(|| "no data".into())
-                    )
-                });
-                format!("{} failed ticks in a row; {what}", self.comm_failures)
+                let (servo, what) = match &sensed.bus_error {
+                    Some(e) => (None, e.clone()),
+                    None => {
+                        let (i, s) = sensed
+                            .servos
+                            .iter()
+                            .enumerate()
+                            .find(|(_, s)| !s.answered)
+                            .map_or((0, None), |(i, s)| (i, s.failure.clone()));
+                        (
+                            Some(self.ids[i]),
+                            format!(
+                                "servo {} ({}): {}",
+                                self.ids[i],
+                                Joint::ALL[i],
+                                s.unwrap_or_else(|| "no data".into())
+                            ),
+                        )
+                    }
+                };
+                Fault::Communication {
+                    servo,
+                    detail: format!("{} failed ticks in a row; {what}", self.comm_failures),
+                }
             });
         self.set(FaultKind::Communication, comm, out);
         // Hardware alerts.
@@ -164,13 +178,10 @@ impl Safety {
             .iter()
             .enumerate()
             .find(|(_, s)| s.alert)
-            .map(|(i, s)| {
-                format!(
-                    "servo {} ({}): hardware alert, Hardware Error Status 0x{:02X}",
-                    self.ids[i],
-                    Joint::ALL[i],
-                    s.hardware_error
-                )
+            .map(|(i, s)| Fault::HardwareAlert {
+                servo: self.ids[i],
+                joint: Joint::ALL[i].to_string(),
+                bits: s.hardware_error,
             });
         self.set(FaultKind::HardwareAlert, alert, out);
         // Temperature and voltage, from the servos that answered.
@@ -197,24 +208,24 @@ impl Safety {
                 *w = t;
             }
             if t >= self.limits.temperature_stop_c && hot.is_none() {
-                hot = Some(format!(
-                    "servo {} ({}) at {t} °C (stop at {} °C)",
-                    self.ids[i],
-                    Joint::ALL[i],
-                    self.limits.temperature_stop_c
-                ));
+                hot = Some(Fault::Overheated {
+                    servo: self.ids[i],
+                    joint: Joint::ALL[i].to_string(),
+                    temperature_c: t,
+                    limit_c: self.limits.temperature_stop_c,
+                });
             }
             let v = s.voltage_v;
             if !(self.limits.input_voltage_min_v..=self.limits.input_voltage_max_v).contains(&v)
                 && voltage.is_none()
             {
-                voltage = Some(format!(
-                    "servo {} ({}) input {v:.1} V outside {}–{} V",
-                    self.ids[i],
-                    Joint::ALL[i],
-                    self.limits.input_voltage_min_v,
-                    self.limits.input_voltage_max_v
-                ));
+                voltage = Some(Fault::Voltage {
+                    servo: self.ids[i],
+                    joint: Joint::ALL[i].to_string(),
+                    volts: v,
+                    min_v: self.limits.input_voltage_min_v,
+                    max_v: self.limits.input_voltage_max_v,
+                });
             }
         }
         // Overheating stays active until the cool-down ends (see `cooled`).
@@ -228,11 +239,9 @@ impl Safety {
         }
         let age_s = now_s - self.last_imu_s.unwrap_or(now_s);
         let stale_s = f64::from(self.limits.imu_stale_timeout_ms) / 1e3;
-        let stale = (age_s > stale_s).then(|| {
-            format!(
-                "no IMU sample for {:.0} ms (limit {stale_s:.3} s)",
-                age_s * 1e3
-            )
+        let stale = (age_s > stale_s).then_some(Fault::ImuStale {
+            age_ms: age_s * 1e3,
+            limit_ms: stale_s * 1e3,
         });
         self.set(FaultKind::ImuStale, stale, out);
         // A fall.
@@ -240,23 +249,18 @@ impl Safety {
         let fall = (sensed.imu_samples > 0 || self.last_imu_s.is_some())
             .then_some(sensed.tilt_rad)
             .filter(|&t| t > limit_rad)
-            .map(|t| {
-                format!(
-                    "trunk tilted {:.1}° (limit {}°)",
-                    t.to_degrees(),
-                    self.limits.tilt_limit_deg
-                )
+            .map(|t| Fault::Fall {
+                tilt_deg: t.to_degrees(),
+                limit_deg: self.limits.tilt_limit_deg,
             });
         self.set(FaultKind::Fall, fall, out);
     }
 
     /// Checks the actuator board's status.
     pub fn check_board(&mut self, status: &BoardStatus, out: &mut Vec<Finding>) {
-        let stuck = status
-            .stuck()
-            .iter()
-            .next()
-            .map(|c| format!("actuator {} did not move (stuck)", c.index()));
+        let stuck = status.stuck().iter().next().map(|c| Fault::StuckActuator {
+            channel: c.index() as u8,
+        });
         self.set(FaultKind::StuckActuator, stuck, out);
     }
 
@@ -330,14 +334,14 @@ mod tests {
         }
         assert_eq!(out.len(), 1, "{out:?}");
         assert!(
-            matches!(&out[0], Finding::Fault { kind: FaultKind::Communication, detail } if detail.contains("servo 7"))
+            matches!(&out[0], Finding::Fault(f @ Fault::Communication { servo: Some(7), .. }) if f.to_string().contains("servo 7"))
         );
         // Reported once while it lasts.
         s.check(0.11, &bad, &mut out);
         assert_eq!(out.len(), 1);
-        assert!(s.active_reason().is_some());
+        assert!(s.active_fault().is_some());
         s.check(0.12, &healthy(), &mut out);
-        assert!(s.active_reason().is_none());
+        assert!(s.active_fault().is_none());
     }
 
     #[test]
@@ -353,13 +357,7 @@ mod tests {
         let mut hot = healthy();
         hot.record.joint_temperature_c[4] = 71.0;
         s.check(0.02, &hot, &mut out);
-        assert!(matches!(
-            &out[1],
-            Finding::Fault {
-                kind: FaultKind::Overheated,
-                ..
-            }
-        ));
+        assert!(matches!(&out[1], Finding::Fault(Fault::Overheated { .. })));
         assert!(!s.cooled(&warm));
         assert!(s.is_active(FaultKind::Overheated));
         assert!(s.cooled(&healthy()));
@@ -401,34 +399,16 @@ mod tests {
         let mut low = healthy();
         low.servos[0].voltage_v = 10.0;
         s.check(0.0, &low, &mut out);
-        assert!(matches!(
-            &out[0],
-            Finding::Fault {
-                kind: FaultKind::Voltage,
-                ..
-            }
-        ));
+        assert!(matches!(&out[0], Finding::Fault(Fault::Voltage { .. })));
         let mut quiet = healthy();
         quiet.imu_samples = 0;
         s.check(0.05, &quiet, &mut out);
         assert_eq!(out.len(), 1);
         s.check(0.2, &quiet, &mut out);
-        assert!(matches!(
-            &out[1],
-            Finding::Fault {
-                kind: FaultKind::ImuStale,
-                ..
-            }
-        ));
+        assert!(matches!(&out[1], Finding::Fault(Fault::ImuStale { .. })));
         let mut tipped = healthy();
         tipped.tilt_rad = 1.0;
         s.check(0.21, &tipped, &mut out);
-        assert!(matches!(
-            &out[2],
-            Finding::Fault {
-                kind: FaultKind::Fall,
-                ..
-            }
-        ));
+        assert!(matches!(&out[2], Finding::Fault(Fault::Fall { .. })));
     }
 }

@@ -14,13 +14,13 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::sync_channel;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use super::api::{ApiError, ErrorKind, Event, Request, Response, RobotState, Service};
-use super::control_loop::{Command, CommandSender, Envelope, Shared};
+use super::control_loop::{send_command, ACK_TIMEOUT};
+use super::control_loop::{Command, CommandSender, Shared};
 use super::evaluator::DaemonEvaluator;
 use super::operator::{action_name, SocketOperator};
 use crate::gait::{Complexity, Gait, Genotype, LegExtensions};
@@ -29,28 +29,6 @@ use crate::supervisor::{
     list_experiments, show_experiment, Entry, ExperimentConfig, ExperimentView, OperatorAction,
     PositionSource, RunEnd, Supervisor, SupervisorError,
 };
-
-/// Longest wait for the loop's acknowledgement.
-pub const ACK_TIMEOUT: Duration = Duration::from_secs(2);
-
-/// Sends `command` to the loop over `commands` and waits for the tick at which it took effect.
-///
-/// # Errors
-/// The loop refused it, or did not answer in time.
-pub fn send_command(commands: &CommandSender, command: Command) -> Result<u64, ApiError> {
-    let (ack, done) = sync_channel(1);
-    let gone = || ApiError::new(ErrorKind::Failed, "the control loop is not running");
-    commands
-        .send_timeout(Envelope { command, ack }, ACK_TIMEOUT)
-        .map_err(|_| gone())?;
-    match done.recv_timeout(ACK_TIMEOUT) {
-        Ok(r) => r,
-        Err(_) => Err(ApiError::new(
-            ErrorKind::Failed,
-            format!("the control loop did not answer within {ACK_TIMEOUT:?}"),
-        )),
-    }
-}
 
 /// The experiment the daemon runs (or ran last).
 struct Running {

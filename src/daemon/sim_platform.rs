@@ -1,20 +1,100 @@
-//! The daemon on the simulated robot: the physics world behind the emulated devices, its ground
-//! truth and world reset handed to the control loop, the loop's simulated clock. Everything
-//! else — start-up, the control loop, safety, the socket — is the robot's own code.
+//! The simulated platform: the physics world behind the emulated devices, its ground truth and
+//! canonical world reset handed to the control loop, the loop's simulated clock. Everything
+//! else — start-up, the control loop, safety — is the robot's own code. The daemon runs the
+//! loop this builds on its thread ([`Daemon::start_sim`]); the in-process simulated evaluator
+//! steps it itself.
 
 use std::sync::mpsc::sync_channel;
 
 use dyret_sim::devices::mti::{MtiConfig, MtiHandle};
 use dyret_sim::world::{PhysicsPlant, StartPose, WorldConfig};
-use dyret_sim::{SimConfig, SimRobot};
+use dyret_sim::{SimConfig, SimPort, SimRobot};
 
-use super::control_loop::{GroundTruth, LoopClock, SimSpeed, WorldReset};
+use super::control_loop::{ControlLoop, GroundTruth, LoopClock, SimSpeed, WorldReset};
 use super::run::{
-    imu_options, imu_problem, open_mti, parts, start_and_run, Daemon, DaemonError, Parts, Signals,
+    imu_options, imu_problem, open_mti, parts, start_loop, Daemon, DaemonError, LoopParts, Parts,
+    Signals,
 };
+use super::startup::StartupError;
 use crate::config::DaemonConfig;
 use crate::dynamixel::{BusConfig, DynamixelBus};
 use crate::robot::Calibration;
+use crate::supervisor::sample::BodyPose;
+
+/// The simulated DyRET on a physics world of `world`, with its emulated MTi-30.
+///
+/// # Errors
+/// The world refused its configuration.
+pub fn build_sim_robot(world: WorldConfig) -> Result<(SimRobot, MtiHandle), String> {
+    let plant = PhysicsPlant::dyret(world).map_err(|e| e.to_string())?;
+    Ok(SimRobot::dyret_with_mti(
+        plant,
+        SimConfig::default(),
+        MtiConfig::default(),
+    ))
+}
+
+/// The trunk's pose by the ground truth of `robot`'s physics world.
+pub fn ground_truth_of(robot: &SimRobot) -> GroundTruth {
+    let robot = robot.clone();
+    Box::new(move || {
+        robot
+            .with_plant_as::<PhysicsPlant, _>(|p| p.ground_truth())
+            .map(|g| BodyPose {
+                position_m: g.position_m,
+                orientation: g.orientation,
+            })
+    })
+}
+
+/// What a person resetting `robot` does, canonically: the world rebuilt at the pose, upright on
+/// the ground, the servos at the ambient temperature ([`PhysicsPlant::reset_canonical`]).
+pub fn world_reset_of(robot: &SimRobot) -> WorldReset {
+    let robot = robot.clone();
+    Box::new(move |joints_rad| {
+        robot.with_plant_as::<PhysicsPlant, _>(|p| {
+            p.reset_canonical(&StartPose {
+                joints_rad: *joints_rad,
+                tilt_rad: [0.0; 2],
+            });
+        });
+    })
+}
+
+/// Start-up on `robot` with `config` and the control loop over it (not yet running), its clock
+/// simulated at `speed`: the one start-up and loop of the robot, on the simulated devices.
+///
+/// # Errors
+/// Why start-up failed.
+pub fn start_sim_loop(
+    robot: &SimRobot,
+    config: DaemonConfig,
+    calibration: Calibration,
+    speed: SimSpeed,
+    parts: LoopParts,
+) -> Result<ControlLoop<SimPort, SimPort>, StartupError> {
+    let bus = DynamixelBus::new(robot.servo_port(), BusConfig::default());
+    let imu_port = robot.imu_port();
+    let options = imu_options(&config);
+    let imu_config = config.clone();
+    let period = config.control.period();
+    let clock_robot = robot.clone();
+    let wait_robot = robot.clone();
+    start_loop(
+        bus,
+        move || {
+            open_mti(imu_port, None, options, &imu_config).map_err(|e| {
+                let problem = imu_problem(&imu_config, &e);
+                ("the simulated IMU line".to_owned(), problem)
+            })
+        },
+        config,
+        calibration,
+        move || LoopClock::sim(clock_robot, period, speed),
+        &mut |d| wait_robot.advance_by(d),
+        parts,
+    )
+}
 
 impl Daemon {
     /// Starts on the simulated DyRET (physics world) at `speed`; `signals` are the process's
@@ -43,67 +123,37 @@ impl Daemon {
         signals: impl Into<Signals>,
         prepare: impl FnOnce(&SimRobot) -> Result<(), String>,
     ) -> Result<Self, DaemonError> {
-        let plant = PhysicsPlant::dyret(WorldConfig::default())
-            .map_err(|e| DaemonError::Sim(e.to_string()))?;
-        let (robot, mti) =
-            SimRobot::dyret_with_mti(plant, SimConfig::default(), MtiConfig::default());
+        let (robot, mti) = build_sim_robot(WorldConfig::default()).map_err(DaemonError::Sim)?;
         prepare(&robot).map_err(DaemonError::Sim)?;
-        let p = parts("sim", &config, signals.into());
-        let (ready_tx, ready) = sync_channel(1);
-        let r = robot.clone();
         let Parts {
             shared,
             events,
             commands,
             service,
-        } = p;
-        let shared2 = shared.clone();
+        } = parts("sim", &config, signals.into());
+        let (ready_tx, ready) = sync_channel(1);
+        let r = robot.clone();
+        let loop_parts = LoopParts {
+            backend: "sim",
+            shared: shared.clone(),
+            events,
+            commands,
+            truth: Some(ground_truth_of(&robot)),
+            world_reset: Some(world_reset_of(&robot)),
+        };
         let thread = std::thread::Builder::new()
             .name("dyret-control".into())
-            .spawn(move || {
-                let bus = DynamixelBus::new(r.servo_port(), BusConfig::default());
-                let imu_port = r.imu_port();
-                let imu_options = imu_options(&config);
-                let imu_config = config.clone();
-                let period = config.control.period();
-                let truth_robot = r.clone();
-                let truth: GroundTruth = Box::new(move || {
-                    truth_robot
-                        .with_plant_as::<PhysicsPlant, _>(|p| p.ground_truth())
-                        .map(|g| [g.position_m[0], g.position_m[1], g.position_m[2]])
-                });
-                let reset_robot = r.clone();
-                let world_reset: WorldReset = Box::new(move |joints_rad| {
-                    reset_robot.with_plant_as::<PhysicsPlant, _>(|p| {
-                        p.reset_to(&StartPose {
-                            joints_rad: *joints_rad,
-                            tilt_rad: [0.0; 2],
-                        });
-                    });
-                });
-                let clock_robot = r.clone();
-                let wait_robot = r.clone();
-                start_and_run(
-                    bus,
-                    move || {
-                        open_mti(imu_port, None, imu_options, &imu_config).map_err(|e| {
-                            let problem = imu_problem(&imu_config, &e);
-                            ("the simulated IMU line".to_owned(), problem)
-                        })
-                    },
-                    config,
-                    calibration,
-                    move || LoopClock::sim(clock_robot, period, speed),
-                    &mut |d| wait_robot.advance_by(d),
-                    "sim",
-                    shared2,
-                    events,
-                    commands,
-                    Some(truth),
-                    Some(world_reset),
-                    ready_tx,
-                );
-            })
+            .spawn(
+                move || match start_sim_loop(&r, config, calibration, speed, loop_parts) {
+                    Ok(lp) => {
+                        let _ = ready_tx.send(Ok(()));
+                        lp.run();
+                    }
+                    Err(e) => {
+                        let _ = ready_tx.send(Err(e));
+                    }
+                },
+            )
             .map_err(|_| DaemonError::Thread)?;
         Self::finish(service, shared, thread, ready, Some((robot, mti)))
     }

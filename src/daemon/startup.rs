@@ -1,7 +1,7 @@
 //! Start-up: bring every configured device up, or refuse with a message saying what and where.
 //!
 //! [`bring_up`] is generic over the [`Transport`]s, so the daemon (serial ports or the simulated
-//! robot) and [`SimEvaluator`](crate::control::sim_evaluator::SimEvaluator) share it:
+//! robot) and [`SimEvaluator`](crate::simulation::sim_evaluator::SimEvaluator) share it:
 //!
 //! 1. ping every servo (with retries), check its model (MX-64 at the coxa joints, MX-106
 //!    elsewhere) and log its firmware version; Return Delay Time and Status Return Level;
@@ -517,8 +517,10 @@ pub fn rearm_bus_watchdog<S: Transport>(
 }
 
 /// Moves the servos to `pose_rad` at the slow Profile Velocity already set and waits (ticking
-/// `wait` between reads) until every joint is within `tolerance_rad` or `timeout` passed.
-/// Returns whether the pose was reached.
+/// `wait` between reads) until every joint is within `tolerance_rad`, the joints stopped short
+/// of it (none moved more than [`SETTLED_RAD`] in [`SETTLED_FOR`]: a leg held off its goal by
+/// the robot's weight goes no further), or `timeout` passed. Returns whether the pose was
+/// reached.
 ///
 /// # Errors
 /// A NaN angle or the bus.
@@ -541,25 +543,45 @@ pub fn move_slowly<S: Transport, I: Transport>(
     let mut sensed = crate::control::Sensed::default();
     let step = Duration::from_millis(20);
     let mut waited = Duration::ZERO;
+    // Where the joints were when they last moved, and since when they have not.
+    let mut still_at: Option<[f64; JOINT_COUNT]> = None;
+    let mut still_for = Duration::ZERO;
     loop {
         tick.sense(0.0, &mut sensed);
-        let reached = sensed.servos.iter().all(|s| s.answered)
-            && sensed
-                .record
-                .joint_position_rad
-                .iter()
+        let answered = sensed.servos.iter().all(|s| s.answered);
+        let q = sensed.record.joint_position_rad;
+        let reached = answered
+            && q.iter()
                 .zip(goals.iter())
                 .all(|(q, g)| (q - g).abs() <= tolerance_rad);
         if reached {
             return Ok(true);
+        }
+        match still_at {
+            Some(at) if answered && q.iter().zip(at).all(|(q, a)| (q - a).abs() <= SETTLED_RAD) => {
+                if still_for >= SETTLED_FOR {
+                    return Ok(false);
+                }
+            }
+            _ => {
+                still_at = answered.then_some(q);
+                still_for = Duration::ZERO;
+            }
         }
         if waited >= timeout || stop() {
             return Ok(false);
         }
         wait(step);
         waited += step;
+        still_for += step;
     }
 }
+
+/// How little a joint moves in [`SETTLED_FOR`] to count as stopped in [`move_slowly`], rad.
+pub const SETTLED_RAD: f64 = 0.002;
+
+/// How long the joints stay within [`SETTLED_RAD`] before [`move_slowly`] gives up on them.
+pub const SETTLED_FOR: Duration = Duration::from_millis(500);
 
 /// The calibration flow's servo access on a real bus: torque off by one Sync Write to the
 /// servo IDs (never a broadcast Write), Present Position by one Sync Read.

@@ -168,53 +168,7 @@ pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, Journ
     })
 }
 
-/// One reading of the control loop during an evaluation; the lines of `evaluations/NNNNN.jsonl`.
-/// Joint arrays are indexed by servo id (0–11: FL, FR, BR, BL × coxa, femur, tibia).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SampleRecord {
-    /// Time since the start of the evaluation, in seconds.
-    pub time_s: f64,
-    /// Present joint positions in radians.
-    pub joint_position_rad: [f64; 12],
-    /// Present joint currents in amperes.
-    pub joint_current_a: [f64; 12],
-    /// Joint (servo) temperatures in °C.
-    pub joint_temperature_c: [f64; 12],
-    /// Accelerometer x, y, z in m/s².
-    pub accel_mps2: [f64; 3],
-    /// Rate of turn x, y, z in rad/s.
-    pub gyro_radps: [f64; 3],
-    /// Orientation roll, pitch, yaw in radians.
-    pub orientation_rad: [f64; 3],
-    /// Linear actuator extensions in mm (femur and tibia per leg: FL, FR, BR, BL), if read.
-    #[serde(default)]
-    pub actuator_mm: Option<[f64; 8]>,
-    /// Forward position from the start, in metres, where the position source provides it per
-    /// sample (simulator ground truth, motion capture); `None` otherwise.
-    #[serde(default)]
-    pub forward_m: Option<f64>,
-    /// Sideways position from the start, in metres, likewise.
-    #[serde(default)]
-    pub lateral_m: Option<f64>,
-}
-
-impl SampleRecord {
-    /// A sample with every reading zero (a starting point for fakes and tests).
-    pub fn zeroed(time_s: f64) -> Self {
-        Self {
-            time_s,
-            joint_position_rad: [0.0; 12],
-            joint_current_a: [0.0; 12],
-            joint_temperature_c: [0.0; 12],
-            accel_mps2: [0.0; 3],
-            gyro_radps: [0.0; 3],
-            orientation_rad: [0.0; 3],
-            actuator_mm: None,
-            forward_m: None,
-            lateral_m: None,
-        }
-    }
-}
+pub use super::sample::{BodyPose, SampleRecord, SAMPLE_RECORD_VERSION};
 
 /// How hard the journal and the sample files insist on reaching the disk.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -259,17 +213,27 @@ pub fn write_samples(
     Ok(())
 }
 
-/// Reads a sample file back.
+/// Reads a sample file back: records of every version up to [`SAMPLE_RECORD_VERSION`] (an
+/// older record reads with the fields it did not have empty); a newer one is refused.
 pub fn read_samples(path: &Path) -> Result<Vec<SampleRecord>, JournalError> {
     let text = fs::read_to_string(path).map_err(io_err(path))?;
     text.lines()
         .enumerate()
         .map(|(i, line)| {
-            serde_json::from_str(line).map_err(|e| JournalError::Corrupt {
+            let corrupt = |reason: String| JournalError::Corrupt {
                 path: path.to_path_buf(),
                 line: i + 1,
-                reason: e.to_string(),
-            })
+                reason,
+            };
+            let record: SampleRecord =
+                serde_json::from_str(line).map_err(|e| corrupt(e.to_string()))?;
+            if record.v > SAMPLE_RECORD_VERSION {
+                return Err(corrupt(format!(
+                    "sample record version {} is newer than this dyret reads (up to {})",
+                    record.v, SAMPLE_RECORD_VERSION
+                )));
+            }
+            Ok(record)
         })
         .collect()
 }

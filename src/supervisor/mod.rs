@@ -20,6 +20,7 @@ pub mod fault;
 pub mod journal;
 pub mod lock;
 pub mod run;
+pub mod sample;
 
 pub use config::{EvalSpec, ExperimentConfig, FallPolicy, PositionSource, RetryPolicy};
 pub use fault::EvalFault;

@@ -799,6 +799,18 @@ impl PhysicsPlant {
         self.update_sensors(self.config.dt_s);
     }
 
+    /// The canonical start of an evaluation: [`Self::reset_to`] `pose`, and every servo back
+    /// at the ambient temperature, so that what happened before the reset (a long wait, earlier
+    /// walks) leaves nothing in the state an evaluation starts from.
+    pub fn reset_canonical(&mut self, pose: &StartPose) {
+        let ambient = self.config.thermal.ambient_c;
+        for s in &mut self.servos {
+            s.temperature_c = ambient;
+        }
+        self.push = None;
+        self.reset_to(pose);
+    }
+
     /// Simulated time since construction (resets do not rewind it).
     pub fn time(&self) -> SimTime {
         self.time

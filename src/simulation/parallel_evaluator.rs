@@ -1,26 +1,28 @@
 //! [`ParallelSimEvaluator`]: the simulated DyRET evaluating a whole generation at once, one
 //! physics world per thread, with results identical to [`SimEvaluator`]'s for any thread count.
 //!
-//! Without morphology a [`SimEvaluator`] builds a fresh robot for every evaluation, so an
-//! evaluation's outcome is a pure function of its genotype (and the configuration). That makes a
-//! generation embarrassingly parallel: when the supervisor forms a generation's queue it calls
+//! Every evaluation of a [`SimEvaluator`] starts from the canonical reset of its world, so
+//! without morphology an evaluation's outcome is a pure function of its genotype (and the
+//! configuration), whichever robot runs it after whatever else. That makes a generation
+//! embarrassingly parallel: when the supervisor forms a generation's queue it calls
 //! [`Evaluator::upcoming`], and this evaluator runs every queued genotype on `threads` scoped
-//! threads, each with its own [`SimEvaluator`] (its own world; rapier is built without its
-//! `parallel` feature, so a world is deterministic). The outcomes are cached, keyed by the exact
+//! threads, each with a [`SimEvaluator`] of its own, brought up once and kept for the whole run
+//! (its own world; rapier is built without its `parallel` feature, so a world is
+//! deterministic). The outcomes are cached, keyed by the exact
 //! bits of the genotype. The supervisor then walks its queue as always — a journal line before
 //! every effect, in the same order — and [`Evaluator::prepare`] / [`Evaluator::evaluate`] hand
 //! back the cached outcome. A miss (a retry after a fault, an individual re-issued after a
 //! discard whose outcome was already used, an evaluator that was not told) is computed on the
-//! spot, sequentially, by the same code on a fresh robot, so it is the same outcome.
+//! spot, sequentially, by the same code on the sequential robot, so it is the same outcome.
 //!
 //! Which thread evaluates which genotype does not matter (work is shared out dynamically), and
 //! the journal never sees the threads: the journal lines are bit-identical for any thread count
 //! except the `timings` (a cached evaluation reports the time it took to fetch it).
 //!
-//! With morphology the robot is kept between evaluations (its linear actuators move at 1 mm/s,
-//! a rebuild per evaluation would cost more than the walk), so an outcome depends on the
-//! evaluations before it; such runs are **not** parallelised: everything goes to one
-//! [`SimEvaluator`] in the supervisor's order, whatever the thread count.
+//! With morphology the leg lengths move from one evaluation's to the next at the actuators'
+//! 1 mm/s, so an outcome may depend on the evaluations before it; such runs are **not**
+//! parallelised: everything goes to one [`SimEvaluator`] in the supervisor's order, whatever
+//! the thread count.
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -57,8 +59,9 @@ pub struct ParallelStats {
 pub struct ParallelSimEvaluator {
     config: SimEvaluatorConfig,
     threads: usize,
-    /// The robot of sequential evaluations (misses, and everything with morphology).
-    sequential: SimEvaluator,
+    /// One robot per thread, brought up at its first evaluation and kept; the first is also
+    /// the robot of sequential evaluations (misses, and everything with morphology).
+    workers: Vec<Mutex<Option<SimEvaluator>>>,
     cache: HashMap<Key, Vec<Precomputed>>,
     /// The cached outcome taken by the last `prepare`, for the `evaluate` that follows.
     staged: Option<Result<EvaluationOutcome, EvalFault>>,
@@ -99,7 +102,10 @@ impl ParallelSimEvaluator {
             threads
         };
         Ok(Self {
-            sequential: SimEvaluator::new(config.clone())?,
+            workers: std::iter::once(Some(SimEvaluator::new(config.clone())?))
+                .chain((1..threads).map(|_| None))
+                .map(Mutex::new)
+                .collect(),
             config,
             threads,
             cache: HashMap::new(),
@@ -125,6 +131,22 @@ impl ParallelSimEvaluator {
         self.on_precomputed = Some(Box::new(f));
     }
 
+    /// The robot of sequential evaluations (the first worker's), brought up again if a panic
+    /// took it.
+    fn sequential(&mut self) -> Result<&mut SimEvaluator, EvalFault> {
+        let slot = self.workers[0]
+            .get_mut()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if slot.is_none() {
+            *slot = Some(SimEvaluator::new(self.config.clone()).map_err(|e| {
+                EvalFault::CommFailure {
+                    detail: format!("bringing up the simulated robot: {e}"),
+                }
+            })?);
+        }
+        slot.as_mut().ok_or(EvalFault::Interrupted)
+    }
+
     fn parallel(&self) -> bool {
         !self.config.morphology
     }
@@ -138,18 +160,25 @@ impl ParallelSimEvaluator {
         let config = &self.config;
         let notify = self.on_precomputed.as_deref();
         std::thread::scope(|scope| {
-            for _ in 0..workers {
-                scope.spawn(|| loop {
+            let next = &next;
+            let results = &results;
+            for slot in self.workers.iter().take(workers) {
+                scope.spawn(move || loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     if i >= n {
                         break;
                     }
                     // A panicking evaluation (a bug) becomes that evaluation's fault instead of
                     // taking the whole run down when the scope re-raises it.
+                    let mut robot = slot
+                        .lock()
+                        .unwrap_or_else(std::sync::PoisonError::into_inner);
                     let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        evaluate_fresh(config, &genotypes[i], spec)
+                        evaluate_on(&mut robot, config, &genotypes[i], spec)
                     }))
                     .unwrap_or_else(|panic| {
+                        // A robot that panicked is not trusted again: the next one is new.
+                        *robot = None;
                         let why = panic
                             .downcast_ref::<&str>()
                             .map(|s| (*s).to_owned())
@@ -183,16 +212,27 @@ impl ParallelSimEvaluator {
     }
 }
 
-/// One evaluation on a robot built for it: what a [`SimEvaluator`] does for every evaluation
-/// after its first.
-fn evaluate_fresh(config: &SimEvaluatorConfig, genotype: &[f64], spec: &EvalSpec) -> Precomputed {
-    let mut robot = match SimEvaluator::new(config.clone()) {
-        Ok(r) => r,
-        Err(e) => {
-            return Precomputed::PrepareFault(EvalFault::CommFailure {
-                detail: format!("bringing up the simulated robot: {e}"),
-            })
+/// One evaluation on a worker's robot (brought up at its first evaluation).
+fn evaluate_on(
+    slot: &mut Option<SimEvaluator>,
+    config: &SimEvaluatorConfig,
+    genotype: &[f64],
+    spec: &EvalSpec,
+) -> Precomputed {
+    if slot.is_none() {
+        match SimEvaluator::new(config.clone()) {
+            Ok(r) => *slot = Some(r),
+            Err(e) => {
+                return Precomputed::PrepareFault(EvalFault::CommFailure {
+                    detail: format!("bringing up the simulated robot: {e}"),
+                })
+            }
         }
+    }
+    let Some(robot) = slot.as_mut() else {
+        return Precomputed::PrepareFault(EvalFault::Other {
+            detail: "no simulated robot".into(),
+        });
     };
     if let Err(f) = robot.prepare(genotype, spec) {
         return Precomputed::PrepareFault(f);
@@ -235,7 +275,7 @@ impl Evaluator for ParallelSimEvaluator {
         if self.parallel() {
             self.stats.misses += 1;
         }
-        self.sequential.prepare(genotype, spec)?;
+        self.sequential()?.prepare(genotype, spec)?;
         self.sequential_prepared = true;
         Ok(())
     }
@@ -248,22 +288,23 @@ impl Evaluator for ParallelSimEvaluator {
         if let Some(r) = self.staged.take() {
             return r;
         }
-        if !self.sequential_prepared {
-            self.sequential.prepare(genotype, spec)?;
+        let prepared = std::mem::take(&mut self.sequential_prepared);
+        let robot = self.sequential()?;
+        if !prepared {
+            robot.prepare(genotype, spec)?;
         }
-        self.sequential_prepared = false;
-        self.sequential.evaluate(genotype, spec)
+        robot.evaluate(genotype, spec)
     }
 
     fn cool_down(&mut self) -> Result<(), EvalFault> {
-        self.sequential.cool_down()
+        self.sequential()?.cool_down()
     }
 
     fn restart_servos(&mut self) -> Result<(), EvalFault> {
-        self.sequential.restart_servos()
+        self.sequential()?.restart_servos()
     }
 
     fn rehome_actuators(&mut self) -> Result<(), EvalFault> {
-        self.sequential.rehome_actuators()
+        self.sequential()?.rehome_actuators()
     }
 }
