@@ -62,9 +62,6 @@ enum Command {
     Events(cli::control::EventsArgs),
     /// Reboot the servos with a hardware alert (clears it); torque stays off, then `rest`.
     Reboot(cli::control::SimpleArgs),
-    /// Run or resume an experiment on a deterministic fake robot (for the kill -9 test).
-    #[command(name = "__fake-experiment", hide = true)]
-    FakeExperiment(cli::fake_experiment::FakeExperimentArgs),
 }
 
 fn main() -> ExitCode {
@@ -119,6 +116,5 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Stop(args) => cli::control::run_stop(&args),
         Command::Events(args) => cli::control::run_events(&args),
         Command::Reboot(args) => cli::control::run_reboot(&args),
-        Command::FakeExperiment(args) => cli::fake_experiment::run(&args),
     }
 }

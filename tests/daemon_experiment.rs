@@ -23,7 +23,6 @@ use dyret::daemon::socket::spawn_server;
 use dyret::daemon::Daemon;
 use dyret::robot::Calibration;
 use dyret::supervisor::{ExperimentConfig, ExperimentView, OperatorAction, Status, Summary};
-use dyret_sim::world::PhysicsPlant;
 use dyret_sim::Fault;
 use tokio::sync::broadcast::error::TryRecvError;
 
@@ -298,18 +297,86 @@ fn a_whole_experiment_of_64_evaluations_runs_through_the_daemon_and_the_socket()
     );
 }
 
-/// Injects one fault per evaluation at the start of the first walks: a silent servo,
-/// overheating, a stalled IMU, a push that topples the robot, corrupted reply bytes.
+/// Injects one fault into each of the first evaluations, 0.3 s into the walk by simulated time
+/// (planned before the experiment starts, so flat out and with no thread racing the loop): a
+/// silent servo, overheating, a stalled IMU, a push that topples the robot, corrupted reply
+/// bytes — each undone later in simulated time as the robot's own recovery would need.
 #[test]
 fn each_injected_fault_is_retried_or_scored_per_the_policy_and_nothing_is_lost() {
     let _one = one_at_a_time();
     let t0 = Instant::now();
     let dir = tempfile::tempdir().unwrap();
     let state_dir = dir.path().join("state");
-    // Paced, not flat out: each fault is injected from this thread 0.3 s into a 3 s walk, and at
-    // the fastest speed a descheduled test thread could miss the rest of the walk (the IMU
-    // stall then landed after it, about 1 run in 6).
-    let d = start_at(&state_dir, SimSpeed::Times(4.0));
+    let d = start(&state_dir);
+    // The walk starts 0.5 s (the settling) after the evaluation's reset.
+    let into_walk = |s: f64| Duration::from_secs_f64(0.5 + s);
+    let plan = d.sim_evaluation_faults().unwrap();
+    plan.push(vec![
+        (
+            into_walk(0.3),
+            Fault::Silence {
+                id: 7,
+                silent: true,
+            },
+        ),
+        (
+            into_walk(0.8),
+            Fault::Silence {
+                id: 7,
+                silent: false,
+            },
+        ),
+    ]);
+    plan.push(vec![
+        (
+            into_walk(0.3),
+            Fault::Overheat {
+                joint: 4,
+                temperature_c: 72.0,
+            },
+        ),
+        // It cools (the daemon waits with torque off for the resume temperature).
+        (
+            into_walk(1.0),
+            Fault::Overheat {
+                joint: 4,
+                temperature_c: 45.0,
+            },
+        ),
+    ]);
+    plan.push(vec![(
+        into_walk(0.3),
+        Fault::StallImu {
+            duration: Duration::from_secs(1),
+        },
+    )]);
+    plan.push(vec![(
+        into_walk(0.3),
+        Fault::PushTrunk {
+            impulse_n_s: [60.0, 0.0, 0.0],
+            angular_impulse_n_m_s: [0.0, 8.0, 0.0],
+        },
+    )]);
+    plan.push(vec![
+        (
+            into_walk(0.3),
+            Fault::RandomReplyCorruption {
+                id: Some(3),
+                seed: 7,
+                drop_probability: 0.0,
+                flip_probability: 0.5,
+            },
+        ),
+        (
+            into_walk(0.8),
+            Fault::RandomReplyCorruption {
+                id: Some(3),
+                seed: 7,
+                drop_probability: 0.0,
+                flip_probability: 0.0,
+            },
+        ),
+    ]);
     let mut events = d.service().subscribe();
     let config = experiment("faults", 8, 4, 3.0);
     let view = start_experiment(&d, &config);
@@ -325,90 +392,24 @@ fn each_injected_fault_is_retried_or_scored_per_the_policy_and_nothing_is_lost()
         Err(e) if e.kind == ErrorKind::NotAllowed
     ));
     assert_eq!(start_experiment(&d, &config).id, "faults");
-    let mut walks = 0usize;
     let mut seen: Vec<FaultKind> = Vec::new();
     let (view, reason) = drive(
         &d,
         &mut events,
         Duration::from_secs(600),
         |_| OperatorAction::Continue,
-        |d, e| {
-            let robot = d.sim_robot().unwrap();
-            match e {
-                Event::State {
-                    to: RobotState::Walking,
-                    reason,
-                    ..
-                } if reason == "evaluation" => {
-                    walks += 1;
-                    if walks > 5 {
-                        return;
-                    }
-                    // Into the walk (after the settle at the start pose).
-                    let end = Instant::now() + Duration::from_secs(20);
-                    while status(d).walk.as_ref().is_some_and(|w| w.elapsed_s < 0.3) {
-                        assert!(Instant::now() < end);
-                        std::thread::sleep(Duration::from_millis(1));
-                    }
-                    match walks {
-                        1 => robot
-                            .inject(Fault::Silence {
-                                id: 7,
-                                silent: true,
-                            })
-                            .unwrap(),
-                        2 => robot
-                            .with_plant_as::<PhysicsPlant, _>(|p| p.set_temperature(4, 72.0))
-                            .unwrap(),
-                        3 => robot
-                            .inject(Fault::StallImu {
-                                duration: Duration::from_secs(1),
-                            })
-                            .unwrap(),
-                        4 => robot
-                            .with_plant_as::<PhysicsPlant, _>(|p| {
-                                p.push_trunk([60.0, 0.0, 0.0], [0.0, 8.0, 0.0])
-                            })
-                            .unwrap(),
-                        _ => robot
-                            .inject(Fault::RandomReplyCorruption {
-                                id: Some(3),
-                                seed: 7,
-                                drop_probability: 0.0,
-                                flip_probability: 0.5,
-                            })
-                            .unwrap(),
-                    }
+        |_, e| {
+            if let Event::Fault {
+                fault,
+                evaluation_invalidated,
+                detail,
+                ..
+            } = e
+            {
+                eprintln!("fault {fault:?} ({detail}), invalidated {evaluation_invalidated}");
+                if *evaluation_invalidated {
+                    seen.push(*fault);
                 }
-                Event::Fault {
-                    fault,
-                    evaluation_invalidated,
-                    detail,
-                    ..
-                } => {
-                    eprintln!("fault {fault:?} ({detail}), invalidated {evaluation_invalidated}");
-                    if *evaluation_invalidated {
-                        seen.push(*fault);
-                    }
-                    match fault {
-                        FaultKind::Communication => {
-                            robot
-                                .inject(Fault::Silence {
-                                    id: 7,
-                                    silent: false,
-                                })
-                                .unwrap();
-                            robot.clear_faults();
-                        }
-                        // Time passes while it cools (the daemon waits for ≤ the resume
-                        // temperature with torque off).
-                        FaultKind::Overheated => robot
-                            .with_plant_as::<PhysicsPlant, _>(|p| p.set_temperature(4, 45.0))
-                            .unwrap(),
-                        _ => {}
-                    }
-                }
-                _ => {}
             }
         },
     );

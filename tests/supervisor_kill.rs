@@ -1,4 +1,4 @@
-//! kill -9 at random moments: `dyret __fake-experiment` is killed with SIGKILL ≥ 20 times and
+//! kill -9 at random moments: `dyret-fake-experiment` is killed with SIGKILL ≥ 20 times and
 //! restarted until it finishes; the result must be bit for bit that of an uninterrupted run.
 
 use std::path::Path;
@@ -20,8 +20,8 @@ fn journal_len(path: &Path) -> u64 {
 }
 
 fn child(state_dir: &Path) -> std::process::Child {
-    Command::new(env!("CARGO_BIN_EXE_dyret"))
-        .args(["__fake-experiment", "--id", "k9", "--evaluations", "64"])
+    Command::new(env!("CARGO_BIN_EXE_dyret-fake-experiment"))
+        .args(["--id", "k9", "--evaluations", "64"])
         .args([
             "--seed",
             &SEED.to_string(),

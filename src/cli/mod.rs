@@ -9,7 +9,6 @@ pub mod error_report;
 pub mod evolve;
 #[cfg(feature = "sim")]
 pub mod evolve_sim;
-pub mod fake_experiment;
 pub mod gait;
 #[cfg(feature = "sim")]
 pub mod grid;

@@ -61,7 +61,11 @@ impl From<Arc<AtomicBool>> for Signals {
 
 /// What a daemon on the simulated robot keeps of it (for ground truth and fault injection).
 #[cfg(feature = "sim")]
-pub(super) type SimParts = (dyret_sim::SimRobot, dyret_sim::devices::mti::MtiHandle);
+pub(super) type SimParts = (
+    dyret_sim::SimRobot,
+    dyret_sim::devices::mti::MtiHandle,
+    super::sim_platform::EvaluationFaults,
+);
 
 /// A robot build has no simulated robot: nothing to keep.
 #[cfg(not(feature = "sim"))]

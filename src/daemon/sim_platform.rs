@@ -10,7 +10,13 @@ use dyret_sim::devices::mti::{MtiConfig, MtiHandle};
 use dyret_sim::world::{PhysicsPlant, StartPose, WorldConfig};
 use dyret_sim::{SimConfig, SimPort, SimRobot};
 
-use super::control_loop::{ControlLoop, GroundTruth, LoopClock, SimSpeed, WorldReset};
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use dyret_sim::Fault;
+
+use super::control_loop::{ControlLoop, GroundTruth, LoopClock, ResetFor, SimSpeed, WorldReset};
 use super::run::{
     imu_options, imu_problem, open_mti, parts, start_loop, Daemon, DaemonError, LoopParts, Parts,
     Signals,
@@ -47,17 +53,52 @@ pub fn ground_truth_of(robot: &SimRobot) -> GroundTruth {
     })
 }
 
+/// Faults planned for the coming evaluations: each list is injected at its evaluation's world
+/// reset plus each fault's delay, in simulated time — so a test's fault lands at the same point
+/// of the walk however fast the daemon runs and however late the test's thread is.
+#[derive(Debug, Clone, Default)]
+pub struct EvaluationFaults(Arc<Mutex<VecDeque<FaultPlan>>>);
+
+/// One evaluation's planned faults: each with its delay after the evaluation's reset.
+pub type FaultPlan = Vec<(Duration, Fault)>;
+
+impl EvaluationFaults {
+    /// Plans `faults` (each `delay` after the reset) for the next evaluation without a plan.
+    pub fn push(&self, faults: FaultPlan) {
+        self.0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .push_back(faults);
+    }
+
+    fn next(&self) -> Option<FaultPlan> {
+        self.0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .pop_front()
+    }
+}
+
 /// What a person resetting `robot` does, canonically: the world rebuilt at the pose, upright on
-/// the ground, the servos at the ambient temperature ([`PhysicsPlant::reset_canonical`]).
-pub fn world_reset_of(robot: &SimRobot) -> WorldReset {
+/// the ground, the servos at the ambient temperature ([`PhysicsPlant::reset_canonical`]); at an
+/// evaluation's reset, the next of `planned`'s fault lists is scheduled from then.
+pub fn world_reset_of(robot: &SimRobot, planned: EvaluationFaults) -> WorldReset {
     let robot = robot.clone();
-    Box::new(move |joints_rad| {
+    Box::new(move |joints_rad, why| {
         robot.with_plant_as::<PhysicsPlant, _>(|p| {
             p.reset_canonical(&StartPose {
                 joints_rad: *joints_rad,
                 tilt_rad: [0.0; 2],
             });
         });
+        if why == ResetFor::Evaluation {
+            let now = robot.now();
+            for (delay, fault) in planned.next().unwrap_or_default() {
+                if let Err(e) = robot.inject_at(now.after(delay), fault) {
+                    tracing::warn!(error = %e, "a planned fault could not be injected");
+                }
+            }
+        }
     })
 }
 
@@ -125,6 +166,7 @@ impl Daemon {
     ) -> Result<Self, DaemonError> {
         let (robot, mti) = build_sim_robot(WorldConfig::default()).map_err(DaemonError::Sim)?;
         prepare(&robot).map_err(DaemonError::Sim)?;
+        let planned = EvaluationFaults::default();
         let Parts {
             shared,
             events,
@@ -139,7 +181,7 @@ impl Daemon {
             events,
             commands,
             truth: Some(ground_truth_of(&robot)),
-            world_reset: Some(world_reset_of(&robot)),
+            world_reset: Some(world_reset_of(&robot, planned.clone())),
         };
         let thread = std::thread::Builder::new()
             .name("dyret-control".into())
@@ -155,16 +197,21 @@ impl Daemon {
                 },
             )
             .map_err(|_| DaemonError::Thread)?;
-        Self::finish(service, shared, thread, ready, Some((robot, mti)))
+        Self::finish(service, shared, thread, ready, Some((robot, mti, planned)))
     }
 
     /// The simulated robot, on the sim.
     pub fn sim_robot(&self) -> Option<&SimRobot> {
-        self.sim.as_ref().map(|(r, _)| r)
+        self.sim.as_ref().map(|(r, _, _)| r)
     }
 
     /// The simulated IMU, on the sim.
     pub fn sim_imu(&self) -> Option<&MtiHandle> {
-        self.sim.as_ref().map(|(_, m)| m)
+        self.sim.as_ref().map(|(_, m, _)| m)
+    }
+
+    /// The faults planned for the coming evaluations, on the sim.
+    pub fn sim_evaluation_faults(&self) -> Option<&EvaluationFaults> {
+        self.sim.as_ref().map(|(_, _, p)| p)
     }
 }

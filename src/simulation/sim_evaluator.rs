@@ -36,7 +36,7 @@ use crate::daemon::control_loop::{command_channel, ControlLoop, SimSpeed};
 use crate::daemon::evaluator::{EvaluationSettings, LoopEvaluator, SteppedLoop};
 use crate::daemon::run::{loop_shared, LoopParts, Signals};
 use crate::daemon::sim_platform::{
-    build_sim_robot, ground_truth_of, start_sim_loop, world_reset_of,
+    build_sim_robot, ground_truth_of, start_sim_loop, world_reset_of, EvaluationFaults,
 };
 use crate::daemon::startup::StartupError;
 use crate::gait::{Complexity, Gait, GaitError};
@@ -131,7 +131,7 @@ impl SimEvaluator {
             events,
             commands,
             truth: Some(ground_truth_of(&robot)),
-            world_reset: Some(world_reset_of(&robot)),
+            world_reset: Some(world_reset_of(&robot, EvaluationFaults::default())),
         };
         let control = start_sim_loop(
             &robot,

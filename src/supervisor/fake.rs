@@ -1,6 +1,6 @@
 //! A deterministic fake robot: the fitness is a fixed function of the genotype (ZDT1, turned into
 //! two maximised objectives), delivered through samples that the real fitness code scores. For
-//! tests of the supervisor and for `dyret __fake-experiment` (the kill -9 test's child process).
+//! tests of the supervisor and for `dyret-fake-experiment` (the kill -9 test's child process).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Duration;

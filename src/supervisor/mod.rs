@@ -7,7 +7,8 @@
 //! - [`lock`]: which process runs an experiment (refuses a second, tells interrupted ones)
 //! - [`run`]: the [`Evaluator`] and [`Operator`] traits and the [`Supervisor`]
 //! - [`fault`]: [`EvalFault`], why an attempt is invalid
-//! - [`fake`]: a deterministic fake robot for tests and the hidden `dyret __fake-experiment`
+//! - `fake` (with the `test-fakes` feature, which the tests turn on): a deterministic fake robot
+//!   for tests and the `dyret-fake-experiment` test binary
 //!
 //! The guarantee (see `docs/journal.md`): the result depends only on the configuration, the seed
 //! and the fitness values — never on when or how often the run was interrupted, retried or
@@ -15,6 +16,7 @@
 //! a finished evaluation.
 
 pub mod config;
+#[cfg(any(test, feature = "test-fakes"))]
 pub mod fake;
 pub mod fault;
 pub mod journal;

@@ -1,6 +1,7 @@
-//! `dyret __fake-experiment` (hidden): runs or resumes an experiment on the deterministic fake
-//! robot of `dyret::supervisor::fake`. It exists for the kill -9 test, which kills this process
-//! at random moments and restarts it until the experiment is done.
+//! `dyret-fake-experiment`: runs or resumes an experiment on the deterministic fake robot of
+//! `dyret::supervisor::fake`. Test scaffolding, built only with the `test-fakes` feature (the
+//! tests turn it on): the kill -9 test kills this process at random moments and restarts it
+//! until the experiment is done.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -9,32 +10,35 @@ use anyhow::Context;
 use dyret::supervisor::fake::ZdtEvaluator;
 use dyret::supervisor::{AutomaticOperator, ExperimentConfig, OperatorAction, RunEnd, Supervisor};
 
-/// Arguments of `dyret __fake-experiment`.
-#[derive(clap::Args, Debug)]
-pub struct FakeExperimentArgs {
+use clap::Parser;
+
+/// Arguments of `dyret-fake-experiment`.
+#[derive(Parser, Debug)]
+struct FakeExperimentArgs {
     /// State directory holding the experiment directory.
     #[arg(long)]
-    pub state_dir: PathBuf,
+    state_dir: PathBuf,
     /// Experiment id.
     #[arg(long, default_value = "fake")]
-    pub id: String,
+    id: String,
     /// Gait complexity (sets the population).
     #[arg(long, default_value_t = 0.0)]
-    pub complexity: f64,
+    complexity: f64,
     /// Evaluation budget.
     #[arg(long, default_value_t = 64)]
-    pub evaluations: u64,
+    evaluations: u64,
     /// Engine seed.
     #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    seed: u64,
     /// Wall-clock milliseconds each fake evaluation takes.
     #[arg(long, default_value_t = 0)]
-    pub delay_ms: u64,
+    delay_ms: u64,
 }
 
 /// Runs (or resumes) the experiment; prints `summary.json`'s content on stdout when it
 /// finishes, exits with status 3 if it was aborted.
-pub fn run(args: &FakeExperimentArgs) -> anyhow::Result<()> {
+fn main() -> anyhow::Result<()> {
+    let args = FakeExperimentArgs::parse();
     let config = ExperimentConfig::new(&args.id, args.complexity, args.evaluations, args.seed);
     let mut supervisor =
         Supervisor::open_or_create(&args.state_dir, config).context("opening the experiment")?;

@@ -1,0 +1,154 @@
+//! What the loop is asked and how: its commands, their channel and acknowledgements, the jobs'
+//! answer channels, and the state it shares with the service.
+
+use std::sync::atomic::{AtomicBool, AtomicU64};
+use std::sync::mpsc::SyncSender;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use crate::daemon::api::{ApiError, ErrorKind, StatusReport};
+use crate::gait::Gait;
+use crate::supervisor::{EvalFault, EvalSpec, SampleRecord};
+
+/// The sending end of the control loop's commands (the socket service, the evaluator).
+pub type CommandSender = crossbeam_channel::Sender<Envelope>;
+
+/// The control loop's end of its commands.
+pub type CommandReceiver = crossbeam_channel::Receiver<Envelope>;
+
+/// Commands waiting for the loop at most; a sender blocks (with a timeout) beyond that.
+pub const COMMAND_QUEUE: usize = 16;
+
+/// The control loop's command channel.
+pub fn command_channel() -> (CommandSender, CommandReceiver) {
+    crossbeam_channel::bounded(COMMAND_QUEUE)
+}
+
+/// Longest wait for the loop's acknowledgement of a command.
+pub const ACK_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// Sends `command` to the loop over `commands` and waits for the tick at which it took effect
+/// (the loop runs on its own thread).
+///
+/// # Errors
+/// The loop refused it, or did not answer in time.
+pub fn send_command(commands: &CommandSender, command: Command) -> Result<u64, ApiError> {
+    let (ack, done) = std::sync::mpsc::sync_channel(1);
+    let gone = || ApiError::new(ErrorKind::Failed, "the control loop is not running");
+    commands
+        .send_timeout(Envelope { command, ack }, ACK_TIMEOUT)
+        .map_err(|_| gone())?;
+    match done.recv_timeout(ACK_TIMEOUT) {
+        Ok(r) => r,
+        Err(_) => Err(ApiError::new(
+            ErrorKind::Failed,
+            format!("the control loop did not answer within {ACK_TIMEOUT:?}"),
+        )),
+    }
+}
+
+/// Where a job's end is answered.
+pub type JobDone = SyncSender<Result<(), EvalFault>>;
+
+/// Where an evaluation's samples (or its fault) are answered.
+pub type EvaluationDone = SyncSender<Result<Vec<SampleRecord>, EvalFault>>;
+
+/// What the loop can be asked.
+#[derive(Debug, Clone)]
+pub enum Command {
+    /// Slowly to the rest pose and hold it (torque on); clears the e-stop latch.
+    Rest,
+    /// Torque on (hold the present pose) or off; on clears the e-stop latch.
+    Torque(bool),
+    /// Walk `gait` for `duration_s`, then hold.
+    Walk {
+        /// The gait.
+        gait: Box<Gait>,
+        /// Its complexity (for the status).
+        complexity: f64,
+        /// How long, s.
+        duration_s: f64,
+    },
+    /// Stop walking, hold the present goals.
+    Stop,
+    /// Actuator lengths, mm (8 channels: femur, tibia per leg).
+    SetLegLengths([f64; 8]),
+    /// An experiment's evaluation, first half: wait briefly for an active fault to clear, the
+    /// leg lengths (if any) and wait for the actuators, then slowly to the gait's start pose and
+    /// hold it. Answered on `done`.
+    PrepareEvaluation {
+        /// The gait (its pose at t = 0 is the start pose).
+        gait: Box<Gait>,
+        /// Actuator lengths, mm, or `None` to leave them.
+        lengths_mm: Option<[f64; 8]>,
+        /// Gets the end.
+        done: JobDone,
+    },
+    /// An experiment's evaluation, second half: reset the simulated world to the start pose
+    /// (on the sim), settle, walk until the distance (if `stop_at_distance`) or the timeout of
+    /// `spec`. Answered on `done` with the samples or the fault.
+    RunEvaluation {
+        /// The gait.
+        gait: Box<Gait>,
+        /// Distance and timeout.
+        spec: EvalSpec,
+        /// End at `spec.distance_m` by the ground truth (the simulator's).
+        stop_at_distance: bool,
+        /// For the status (experiment and candidate).
+        label: String,
+        /// Gets the samples or the fault.
+        done: EvaluationDone,
+    },
+    /// Torque off until every servo is at or below the resume temperature; answered then.
+    CoolDown {
+        /// Gets the end.
+        done: JobDone,
+    },
+    /// Reboot every servo, configure it again (return delay, status level, gains, profile,
+    /// bus watchdog), torque on holding the present pose; answered then.
+    RestartServos {
+        /// Gets the end.
+        done: JobDone,
+    },
+    /// Home the linear actuators again; answered when they are homed.
+    RehomeActuators {
+        /// Gets the end.
+        done: JobDone,
+    },
+    /// Rest pose, torque off, leave the loop.
+    Shutdown,
+    /// Reboot the servos with a hardware alert and re-apply their settings; torque stays off.
+    RebootServos,
+}
+
+/// A command and where to acknowledge it.
+pub struct Envelope {
+    /// The command.
+    pub command: Command,
+    /// Gets the tick at which it took effect, or why not.
+    pub ack: SyncSender<Result<u64, ApiError>>,
+}
+
+/// What the loop shares with the service.
+#[derive(Debug)]
+pub struct Shared {
+    /// The latest status snapshot.
+    pub status: Mutex<StatusReport>,
+    /// The tick being run.
+    pub tick: AtomicU64,
+    /// E-stop from the socket.
+    pub estop: AtomicBool,
+    /// E-stop from SIGUSR1 (registered with signal-hook).
+    pub estop_signal: Arc<AtomicBool>,
+    /// SIGTERM/SIGINT: watched during start-up, which it cuts short (torque off); after it the
+    /// command line's main loop sees the flag and shuts the daemon down.
+    pub terminate_signal: Arc<AtomicBool>,
+    /// The tick at which the socket e-stop was requested.
+    pub estop_requested_tick: AtomicU64,
+    /// E-stops carried out so far.
+    pub estops_done: AtomicU64,
+    /// The tick of the last one carried out.
+    pub estop_effective_tick: AtomicU64,
+    /// The loop is running (false once it left).
+    pub running: AtomicBool,
+}
