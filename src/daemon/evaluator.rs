@@ -28,7 +28,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use super::control_loop::{send_command, Command, CommandSender, ControlLoop, Envelope};
-use crate::gait::{Complexity, Gait, Genotype, LegExtensions};
+use crate::gait::{Complexity, Gait};
 use crate::supervisor::{
     EvalFault, EvalSpec, EvaluationOutcome, Evaluator, ExperimentConfig, PositionSource,
 };
@@ -292,10 +292,10 @@ impl<D: LoopDriver> LoopEvaluator<D> {
                 return Ok(*gait);
             }
         }
-        let g = Genotype::from_slice(genotype).map_err(|e| EvalFault::Other {
-            detail: format!("genotype: {e}"),
-        })?;
-        let gait = Gait::new(&g, self.settings.complexity, LegExtensions::default());
+        let gait =
+            Gait::from_genes(genotype, self.settings.complexity).map_err(|e| EvalFault::Other {
+                detail: format!("genotype: {e}"),
+            })?;
         self.gait = Some((genotype.to_vec(), gait));
         Ok(gait)
     }

@@ -23,7 +23,7 @@ use super::control_loop::{send_command, ACK_TIMEOUT};
 use super::control_loop::{Command, CommandSender, Shared};
 use super::evaluator::DaemonEvaluator;
 use super::operator::{action_name, SocketOperator};
-use crate::gait::{Complexity, Gait, Genotype, LegExtensions};
+use crate::gait::{Complexity, Gait};
 use crate::supervisor::journal::Stage;
 use crate::supervisor::{
     list_experiments, show_experiment, Entry, ExperimentConfig, ExperimentView, OperatorAction,
@@ -361,8 +361,8 @@ impl Service for DaemonService {
                 }
                 let c = Complexity::new(complexity).map_err(|e| bad(e.to_string()))?;
                 let genes = genotype.unwrap_or_else(|| vec![0.5; crate::gait::params::GAIT_GENES]);
-                let g = Genotype::from_slice(&genes).map_err(|e| bad(format!("genotype: {e}")))?;
-                let gait = Gait::new(&g, c, LegExtensions::default());
+                let gait =
+                    Gait::from_genes(&genes, c).map_err(|e| bad(format!("genotype: {e}")))?;
                 let tick = self.command(Command::Walk {
                     gait: Box::new(gait),
                     complexity,

@@ -12,6 +12,7 @@ use super::params::{gene, Complexity, GaitParams, Genotype, LegExtensions, MORPH
 use super::spline::Vec3;
 use super::trajectory::{wrap_unit, Trajectory};
 use super::wag::Wag;
+use super::GaitError;
 use super::Leg;
 
 /// Joints a gait drives (DyRET's joint count).
@@ -76,6 +77,17 @@ fn clamp_extension(v: f64, max: f64) -> f64 {
 }
 
 impl Gait {
+    /// The gait of an evaluated genotype: `genes` (gait genes, and the morphology genes' leg
+    /// lengths when there are any, else the default lengths) at `complexity` — the one way the
+    /// robot turns a genotype into a gait, in an experiment and for a `walk`.
+    ///
+    /// # Errors
+    /// A gene count or value the genotype refuses.
+    pub fn from_genes(genes: &[f64], complexity: Complexity) -> Result<Gait, GaitError> {
+        let g = Genotype::from_slice(genes)?;
+        Ok(Gait::new(&g, complexity, LegExtensions::default()))
+    }
+
     /// Build the phenotype. The leg extensions come from the morphology genes when the genotype has
     /// them, else from `extensions` (the robot's current or fixed leg lengths), clamped into the
     /// actuators' ranges (non-finite → 0).

@@ -4,6 +4,19 @@
 use super::*;
 
 impl<S: Transport, I: Transport> ControlLoop<S, I> {
+    /// Why no job can start now, whatever the job: another one runs, or the e-stop is latched.
+    fn job_refused(&self) -> Option<EvalFault> {
+        if self.job.is_some() {
+            Some(EvalFault::Other {
+                detail: "another job is running".into(),
+            })
+        } else if matches!(self.mode, Mode::Estopped) {
+            Some(EvalFault::EStop)
+        } else {
+            None
+        }
+    }
+
     fn refuse(kind: ErrorKind, msg: impl Into<String>) -> Result<u64, ApiError> {
         Err(ApiError::new(kind, msg))
     }
@@ -135,17 +148,13 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 lengths_mm,
                 done,
             } => {
-                let refused = match self.mode {
-                    _ if self.job.is_some() => Some(EvalFault::Other {
-                        detail: "another job is running".into(),
-                    }),
-                    Mode::Estopped => Some(EvalFault::EStop),
+                let refused = self.job_refused().or(match self.mode {
                     Mode::CoolingDown => Some(self.cooling_fault()),
                     Mode::Walking(_) => Some(EvalFault::Other {
                         detail: "walking".into(),
                     }),
                     _ => None,
-                };
+                });
                 if let Some(fault) = refused {
                     let _ = done.try_send(Err(fault));
                     return Ok(now);
@@ -203,16 +212,12 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 label,
                 done,
             } => {
-                let refused = match self.mode {
-                    _ if self.job.is_some() => Some(EvalFault::Other {
-                        detail: "another job is running".into(),
-                    }),
-                    Mode::Estopped => Some(EvalFault::EStop),
+                let refused = self.job_refused().or(match self.mode {
                     Mode::Resting | Mode::Holding => self.active_fault(),
                     _ => Some(EvalFault::Other {
                         detail: format!("cannot walk while {:?}", self.mode.state()),
                     }),
-                };
+                });
                 if let Some(fault) = refused {
                     let _ = done.try_send(Err(fault));
                     return Ok(now);
@@ -287,16 +292,12 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 Ok(now)
             }
             Command::RehomeActuators { done } => {
-                let refused = match self.mode {
-                    _ if self.job.is_some() => Some(EvalFault::Other {
-                        detail: "another job is running".into(),
-                    }),
-                    Mode::Estopped => Some(EvalFault::EStop),
+                let refused = self.job_refused().or(match self.mode {
                     Mode::Walking(_) => Some(EvalFault::Other {
                         detail: "walking: stop first".into(),
                     }),
                     _ => None,
-                };
+                });
                 if let Some(fault) = refused {
                     let _ = done.try_send(Err(fault));
                     return Ok(now);

@@ -62,7 +62,7 @@ use super::timing::TimingStats;
 use crate::actuators::{ActuatorBoard, ChannelSet};
 use crate::config::DaemonConfig;
 use crate::control::{ControlTick, Sensed};
-use crate::gait::{Complexity, Gait, Genotype, JointTargets, LegExtensions};
+use crate::gait::{Complexity, Gait, JointTargets};
 use crate::robot::{Joint, JOINT_COUNT};
 use crate::supervisor::sample::BodyPose;
 use crate::supervisor::{EvalFault, SampleRecord};
@@ -108,16 +108,14 @@ pub fn length_change_deadline_s(from: Option<&[f64]>, to: &[f64; 8]) -> f64 {
 
 /// The rest pose: the default gait (all genes 0.5, complexity 0) at t = 0, legs under the body.
 pub fn rest_pose_rad() -> [f64; JOINT_COUNT] {
-    let genes = Genotype::uniform(0.5).ok();
-    let c = Complexity::new(0.0).ok();
-    match (genes, c) {
-        (Some(g), Some(c)) => {
-            let gait = Gait::new(&g, c, LegExtensions::default());
+    let genes = [0.5; crate::gait::params::GAIT_GENES];
+    match Complexity::new(0.0).and_then(|c| Gait::from_genes(&genes, c)) {
+        Ok(gait) => {
             let mut t = JointTargets::default();
             gait.targets(0.0, &mut t);
             t.joints_rad
         }
-        _ => [0.0; JOINT_COUNT],
+        Err(_) => [0.0; JOINT_COUNT],
     }
 }
 
