@@ -102,7 +102,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Scan(args) => cli::scan::run(&args),
         #[cfg(feature = "sim")]
         Command::Sim(args) => cli::sim::run(&args),
-        Command::Evolve(args) => cli::evolve::run(&args),
+        Command::Evolve(args) => cli::evolve(&args),
         #[cfg(feature = "sim")]
         Command::Grid(args) => cli::grid::run(&args),
         Command::Report(args) => cli::report::run(&args),

@@ -169,23 +169,6 @@ pub(super) fn build_config(
     Ok(config)
 }
 
-/// Runs `dyret evolve`.
-pub fn run(args: &EvolveArgs) -> anyhow::Result<()> {
-    if !args.sim {
-        return run_socket(args);
-    }
-    run_sim(args)
-}
-
-/// A robot build has no simulated robot.
-#[cfg(not(feature = "sim"))]
-fn run_sim(_: &EvolveArgs) -> anyhow::Result<()> {
-    bail!(super::NO_SIM)
-}
-
-#[cfg(feature = "sim")]
-use super::evolve_sim::run_sim;
-
 pub(super) fn print_summary(summary: &Summary, path: &Path) {
     print_result(
         &ResultLine {
@@ -506,7 +489,8 @@ fn discard_typeahead(stdin: &std::io::Stdin) {
 const PROMPT_EVENT_GRACE: Duration = Duration::from_millis(500);
 
 /// `dyret evolve --socket`: submits the experiment and follows it.
-fn run_socket(args: &EvolveArgs) -> anyhow::Result<()> {
+/// Runs `dyret evolve` without `--sim`: through the daemon.
+pub(super) fn run_socket(args: &EvolveArgs) -> anyhow::Result<()> {
     let socket = args
         .socket
         .clone()

@@ -20,6 +20,18 @@ pub mod sim;
 pub mod sim_bench;
 pub mod values;
 
+/// Runs `dyret evolve`: in this process on the simulated robot with `--sim`, else through the
+/// daemon.
+pub fn evolve(args: &evolve::EvolveArgs) -> anyhow::Result<()> {
+    if !args.sim {
+        return evolve::run_socket(args);
+    }
+    #[cfg(feature = "sim")]
+    return evolve_sim::run_sim(args);
+    #[cfg(not(feature = "sim"))]
+    anyhow::bail!(NO_SIM)
+}
+
 /// What a robot build (`--no-default-features`) says when asked for the simulated robot.
 #[cfg(not(feature = "sim"))]
 pub const NO_SIM: &str = "this dyret was built without the simulated robot (the `sim` feature, on \

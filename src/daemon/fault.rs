@@ -5,8 +5,29 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::api::FaultKind;
 use crate::supervisor::EvalFault;
+
+/// Classes of safety fault.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// A servo reported a hardware error (overload, overheating, voltage, encoder, shock).
+    HardwareAlert,
+    /// A servo reached the stop temperature.
+    Overheated,
+    /// Input voltage outside the configured range.
+    Voltage,
+    /// Bus transactions failed too often in a row (silent servo, corrupted bytes).
+    Communication,
+    /// No IMU sample for too long.
+    ImuStale,
+    /// Roll or pitch beyond the tilt limit.
+    Fall,
+    /// An actuator did not move.
+    StuckActuator,
+    /// Anything else.
+    Other,
+}
 
 /// A safety fault and its particulars. Its [`Display`](std::fmt::Display) is the sentence the
 /// operator reads.

@@ -1,12 +1,17 @@
-//! The daemon: the control socket's protocol ([`api`]), start-up ([`startup`]), the control loop
-//! on its own thread ([`control_loop`]), its safety rules ([`safety`]) and timing statistics
-//! ([`timing`]), the [`Service`](api::Service) the socket calls ([`service`]), the socket server
-//! ([`socket`]) and its client ([`client`]), the operator of experiments run by the daemon
-//! ([`operator`]) and its robot ([`evaluator`]), assembling it all ([`run`]; on the simulated robot `sim_platform`) and systemd integration ([`notify`]).
+//! The daemon and the one control loop: the control socket's protocol ([`api`]), start-up
+//! ([`startup`]), the control loop ([`control_loop`]: on the daemon's thread, or stepped by the
+//! in-process simulated robot), its safety rules ([`safety`]) and typed faults ([`fault`]),
+//! timing statistics ([`timing`]), the [`Service`](api::Service) the socket calls ([`service`]),
+//! the socket server ([`socket`]) and its client ([`client`]), the operator of experiments run
+//! by the daemon ([`operator`]) and the evaluator over the loop ([`evaluator`]), assembling it all
+//! ([`run`]; on the simulated robot `sim_platform`, with `evaluation_faults` for tests) and
+//! systemd integration ([`notify`]).
 
 pub mod api;
 pub mod client;
 pub mod control_loop;
+#[cfg(feature = "sim")]
+pub mod evaluation_faults;
 pub mod evaluator;
 pub mod fault;
 pub mod notify;

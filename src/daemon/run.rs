@@ -64,7 +64,7 @@ impl From<Arc<AtomicBool>> for Signals {
 pub(super) type SimParts = (
     dyret_sim::SimRobot,
     dyret_sim::devices::mti::MtiHandle,
-    super::sim_platform::EvaluationFaults,
+    super::evaluation_faults::EvaluationFaults,
 );
 
 /// A robot build has no simulated robot: nothing to keep.

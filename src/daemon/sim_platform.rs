@@ -10,13 +10,8 @@ use dyret_sim::devices::mti::{MtiConfig, MtiHandle};
 use dyret_sim::world::{PhysicsPlant, StartPose, WorldConfig};
 use dyret_sim::{SimConfig, SimPort, SimRobot};
 
-use std::collections::VecDeque;
-use std::sync::{Arc, Mutex};
-use std::time::Duration;
-
-use dyret_sim::Fault;
-
 use super::control_loop::{ControlLoop, GroundTruth, LoopClock, ResetFor, SimSpeed, WorldReset};
+pub use super::evaluation_faults::{EvaluationFaults, FaultPlan};
 use super::run::{
     imu_options, imu_problem, open_mti, parts, start_loop, Daemon, DaemonError, LoopParts, Parts,
     Signals,
@@ -51,32 +46,6 @@ pub fn ground_truth_of(robot: &SimRobot) -> GroundTruth {
                 orientation: g.orientation,
             })
     })
-}
-
-/// Faults planned for the coming evaluations: each list is injected at its evaluation's world
-/// reset plus each fault's delay, in simulated time — so a test's fault lands at the same point
-/// of the walk however fast the daemon runs and however late the test's thread is.
-#[derive(Debug, Clone, Default)]
-pub struct EvaluationFaults(Arc<Mutex<VecDeque<FaultPlan>>>);
-
-/// One evaluation's planned faults: each with its delay after the evaluation's reset.
-pub type FaultPlan = Vec<(Duration, Fault)>;
-
-impl EvaluationFaults {
-    /// Plans `faults` (each `delay` after the reset) for the next evaluation without a plan.
-    pub fn push(&self, faults: FaultPlan) {
-        self.0
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
-            .push_back(faults);
-    }
-
-    fn next(&self) -> Option<FaultPlan> {
-        self.0
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
-            .pop_front()
-    }
 }
 
 /// What a person resetting `robot` does, canonically: the world rebuilt at the pose, upright on
