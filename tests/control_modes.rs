@@ -205,6 +205,13 @@ impl Rig {
     }
 }
 
+impl Drop for Rig {
+    /// The test is done with the loop: not an abnormal end.
+    fn drop(&mut self) {
+        self.control.release();
+    }
+}
+
 /// The commands of the matrix, each with what it must do in every mode.
 #[derive(Debug, Clone, Copy)]
 enum Cmd {

@@ -86,7 +86,7 @@ struct Walk {
     /// Simulated time of those ticks, s.
     simulated_s: f64,
     steps: u64,
-    /// Ground-truth forward (world +y) displacement of the trunk, m.
+    /// Ground-truth forward displacement of the trunk (along its heading at the walk's start), m.
     forward_m: f64,
     lateral_m: f64,
     fallen: bool,

@@ -145,8 +145,12 @@ impl<S: Transport, I: Transport> SteppedLoop<S, I> {
 }
 
 impl<S: Transport, I: Transport> Drop for SteppedLoop<S, I> {
+    /// An owner done with its loop ends it quietly; one unwinding from a panic leaves the
+    /// loop's own abnormal end (torque off by broadcast, an error logged) to run.
     fn drop(&mut self) {
-        self.control.release();
+        if !std::thread::panicking() {
+            self.control.release();
+        }
     }
 }
 

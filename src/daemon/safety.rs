@@ -13,7 +13,7 @@
 //! - **stuck actuator** (from the board's status, [`Safety::check_board`]).
 //!
 //! A fault is reported once when its condition starts ("edge"), and stays *active* until the
-//! condition clears; walking is refused while any fault is active ([`Safety::active_reason`]).
+//! condition clears; walking is refused while any fault is active ([`Safety::active_fault`]).
 //! What to do about a fault (hold, torque off) is the control loop's business.
 
 use super::api::FaultKind;

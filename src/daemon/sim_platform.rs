@@ -48,17 +48,21 @@ pub fn ground_truth_of(robot: &SimRobot) -> GroundTruth {
     })
 }
 
-/// What a person resetting `robot` does, canonically: the world rebuilt at the pose, upright on
-/// the ground, the servos at the ambient temperature ([`PhysicsPlant::reset_canonical`]); at an
-/// evaluation's reset, the next of `planned`'s fault lists is scheduled from then.
+/// What a person resetting `robot` does: the world rebuilt at the pose, upright on the ground;
+/// for an evaluation canonically, the servos at the ambient temperature too
+/// ([`PhysicsPlant::reset_canonical`]), and the next of `planned`'s fault lists scheduled from
+/// then. (Faults scheduled earlier and not yet due stay scheduled.)
 pub fn world_reset_of(robot: &SimRobot, planned: EvaluationFaults) -> WorldReset {
     let robot = robot.clone();
     Box::new(move |joints_rad, why| {
-        robot.with_plant_as::<PhysicsPlant, _>(|p| {
-            p.reset_canonical(&StartPose {
-                joints_rad: *joints_rad,
-                tilt_rad: [0.0; 2],
-            });
+        let pose = StartPose {
+            joints_rad: *joints_rad,
+            tilt_rad: [0.0; 2],
+        };
+        robot.with_plant_as::<PhysicsPlant, _>(|p| match why {
+            ResetFor::Evaluation => p.reset_canonical(&pose),
+            // Standing a fallen robot up does not cool its servos.
+            ResetFor::StandUp => p.reset_to(&pose),
         });
         if why == ResetFor::Evaluation {
             let now = robot.now();

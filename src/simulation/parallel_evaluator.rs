@@ -90,7 +90,8 @@ pub fn available_threads() -> usize {
 }
 
 impl ParallelSimEvaluator {
-    /// Brings up the sequential robot (the worlds of the threads are built per generation).
+    /// Brings up the first thread's robot (also the sequential one; the others are brought up
+    /// at their first evaluation).
     /// `threads` 0 means all cores.
     ///
     /// # Errors
@@ -151,7 +152,8 @@ impl ParallelSimEvaluator {
         !self.config.morphology
     }
 
-    /// Evaluates `genotypes` on up to `threads` fresh worlds; the outcomes in input order.
+    /// Evaluates `genotypes` on up to `threads` robots (one per thread); the outcomes in input
+    /// order.
     fn compute_all(&self, genotypes: &[Vec<f64>], spec: &EvalSpec) -> Vec<Precomputed> {
         let n = genotypes.len();
         let next = AtomicUsize::new(0);
@@ -234,6 +236,20 @@ fn evaluate_on(
             detail: "no simulated robot".into(),
         });
     };
+    let outcome = evaluate_prepared(robot, genotype, spec);
+    // A fault can leave state the canonical reset does not undo (a servo's latched overload
+    // alert, an overheating cool-down): the next evaluation on this thread gets a new robot.
+    if !matches!(
+        outcome,
+        Precomputed::Evaluated(Ok(_)) | Precomputed::Evaluated(Err(EvalFault::Fell))
+    ) {
+        *slot = None;
+    }
+    outcome
+}
+
+/// Prepares and evaluates `genotype` on `robot`.
+fn evaluate_prepared(robot: &mut SimEvaluator, genotype: &[f64], spec: &EvalSpec) -> Precomputed {
     if let Err(f) = robot.prepare(genotype, spec) {
         return Precomputed::PrepareFault(f);
     }

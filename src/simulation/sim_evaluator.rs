@@ -18,10 +18,11 @@
 //!   A safety fault (a fall, a silent servo, …) is the evaluation's [`EvalFault`], as on the
 //!   robot.
 //!
-//! Because every evaluation starts from the canonical reset, its outcome depends on its
-//! genotype alone, not on the evaluations before it: a resumed experiment ends as an
+//! Because every evaluation starts from the canonical reset, without morphology an evaluation
+//! that follows clean ones depends on its genotype alone: a resumed experiment ends as an
 //! uninterrupted one, and [`ParallelSimEvaluator`](super::parallel_evaluator) may hand any
-//! evaluation to any of its robots.
+//! evaluation to any of its robots (it replaces a robot after a fault, which may leave state the
+//! reset does not undo, such as a servo's latched alert).
 
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::Receiver;

@@ -148,7 +148,13 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 lengths_mm,
                 done,
             } => {
+                let alert = self
+                    .hardware_alert()
+                    .map(|detail| EvalFault::Other { detail });
                 let refused = self.job_refused().or(match self.mode {
+                    // Torque goes on below: never while a servo is hot or alerting.
+                    _ if self.safety.is_active(FaultKind::Overheated) => Some(self.cooling_fault()),
+                    _ if alert.is_some() => alert,
                     Mode::CoolingDown => Some(self.cooling_fault()),
                     Mode::Walking(_) => Some(EvalFault::Other {
                         detail: "walking".into(),

@@ -116,6 +116,9 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                         if self.safety.is_active(FaultKind::Overheated) {
                             // Torque stays off until the servos are cool.
                             self.set_mode(Mode::CoolingDown, "servos restarted; cooling down");
+                        } else if self.safety.is_active(FaultKind::Fall) {
+                            // Still tilted: the operator stands it up, then rest.
+                            self.set_mode(Mode::Idle, "servos restarted; still fallen");
                         } else {
                             self.hold_rad = self.sensed.record.joint_position_rad;
                             self.torque(true);

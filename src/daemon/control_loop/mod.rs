@@ -1,11 +1,13 @@
-//! The control loop on its own thread: fixed rate, one Sync Read + one Sync Write per tick
+//! The one control loop — on the daemon's own thread, or stepped tick by tick by the in-process
+//! simulated robot: fixed rate, one Sync Read + one Sync Write per tick
 //! ([`ControlTick::sense`] / [`ControlTick::write_goals`]), safety every tick, commands from a
 //! bounded channel, a status snapshot and events for everyone else.
 //!
 //! Per tick:
 //! 1. wait for the tick ([`LoopClock`]: wall clock, or the simulated clock paced to X × wall time);
-//! 2. the e-stop flags (socket, SIGUSR1): if set, a broadcast Torque Enable 0 in this tick;
-//! 3. pending [`Command`]s, each acknowledged with this tick's number;
+//! 2. pending [`Command`]s, each acknowledged with this tick's number;
+//! 3. the e-stop flags (socket, SIGUSR1), after the commands so a torque-on queued in the same
+//!    tick cannot undo it: if set, a broadcast Torque Enable 0 in this tick;
 //! 4. sense (Sync Read, IMU) and [`Safety::check`]; a fault stops the walk in a safe state (hold the
 //!    goals; torque off on a fall or overheating);
 //! 5. the goals of the present mode (rest pose, held pose, gait, or the present positions while
