@@ -5,6 +5,8 @@
 //! The daemons of these tests run one at a time (a simulated daemon at `max` speed keeps a core
 //! busy), with short evaluations where a test is about the flow rather than the walking.
 
+mod common;
+
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command as Process, Stdio};
@@ -114,51 +116,7 @@ fn nothing_lost(lines: &[serde_json::Value]) {
     }
 }
 
-/// What the scripted operator measured, m.
-const OPERATOR_DISTANCE_M: f64 = 0.4;
-
-/// Answers the running experiment's prompts through the service with `script` until it ends;
-/// calls `watch` with every event. Returns the end.
-fn drive(
-    d: &Daemon,
-    events: &mut tokio::sync::broadcast::Receiver<Event>,
-    wall: Duration,
-    mut script: impl FnMut(&Prompt) -> OperatorAction,
-    mut watch: impl FnMut(&Daemon, &Event),
-) -> (ExperimentView, String) {
-    let end = Instant::now() + wall;
-    loop {
-        assert!(
-            Instant::now() < end,
-            "the experiment did not end in {wall:?}"
-        );
-        let event = match events.try_recv() {
-            Ok(e) => e,
-            Err(TryRecvError::Empty) => {
-                std::thread::sleep(Duration::from_millis(2));
-                continue;
-            }
-            Err(e) => panic!("events: {e}"),
-        };
-        watch(d, &event);
-        match event {
-            Event::Prompt(p) => {
-                let action = script(&p);
-                // The distance walked, when asked (the operator as position source).
-                let distance_m = p.wants_distance.then_some(OPERATOR_DISTANCE_M);
-                d.service()
-                    .handle(Request::Operator {
-                        action,
-                        distance_m,
-                        prompt: Some(p.seq),
-                    })
-                    .unwrap_or_else(|e| panic!("answering {p:?} with {action:?}: {e}"));
-            }
-            Event::ExperimentEnded { view, reason } => return (*view, reason),
-            _ => {}
-        }
-    }
-}
+use common::daemon::{drive, OPERATOR_DISTANCE_M};
 
 #[test]
 fn a_whole_experiment_of_64_evaluations_runs_through_the_daemon_and_the_socket() {

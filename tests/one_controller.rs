@@ -6,13 +6,15 @@
 //! robot stands and its simulated time races on, leave nothing behind: every evaluation starts
 //! from the canonical reset.
 
+mod common;
+
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use dyret::config::DaemonConfig;
-use dyret::daemon::api::{Event, Request, Response, Service};
+use dyret::daemon::api::{Request, Response, Service};
 use dyret::daemon::control_loop::SimSpeed;
 use dyret::daemon::Daemon;
 use dyret::robot::Calibration;
@@ -20,7 +22,6 @@ use dyret::simulation::sim_evaluator::{SimEvaluator, SimEvaluatorConfig};
 use dyret::supervisor::{
     AutomaticOperator, ExperimentConfig, OperatorAction, RunEnd, Status, Supervisor,
 };
-use tokio::sync::broadcast::error::TryRecvError;
 
 const COMPLEXITY: f64 = 0.2;
 
@@ -95,30 +96,20 @@ fn through_the_daemon(state_dir: &Path) -> std::path::PathBuf {
         Response::Experiment(_) => {}
         other => panic!("{other:?}"),
     }
-    let end = Instant::now() + Duration::from_secs(600);
     let mut prompts = 0u64;
-    let view = loop {
-        assert!(Instant::now() < end, "the experiment did not end in time");
-        match events.try_recv() {
-            Ok(Event::Prompt(p)) => {
-                // The operator takes a while, a different while each time: the daemon's
-                // simulated robot stands meanwhile, its time racing on.
-                prompts += 1;
-                std::thread::sleep(Duration::from_millis(5 + 17 * (prompts % 4)));
-                d.service()
-                    .handle(Request::Operator {
-                        action: OperatorAction::Continue,
-                        distance_m: None,
-                        prompt: Some(p.seq),
-                    })
-                    .unwrap();
-            }
-            Ok(Event::ExperimentEnded { view, .. }) => break *view,
-            Ok(_) => {}
-            Err(TryRecvError::Empty) => std::thread::sleep(Duration::from_millis(1)),
-            Err(e) => panic!("events: {e}"),
-        }
-    };
+    let (view, _) = common::daemon::drive(
+        &d,
+        &mut events,
+        Duration::from_secs(600),
+        |_| {
+            // The operator takes a while, a different while each time: the daemon's simulated
+            // robot stands meanwhile, its time racing on.
+            prompts += 1;
+            std::thread::sleep(Duration::from_millis(5 + 17 * (prompts % 4)));
+            OperatorAction::Continue
+        },
+        |_, _| {},
+    );
     assert_eq!(view.status, Status::Finished, "{view:?}");
     d.shutdown();
     state_dir.join(&view.id)

@@ -292,20 +292,13 @@ pub fn start_loop<S: Transport, I: Transport>(
     .with_world_reset(world_reset))
 }
 
-/// [`start_loop`] on this thread, then the loop until it ends; `Ok` is sent on `ready` once
-/// start-up finished.
-#[allow(clippy::too_many_arguments)]
-pub(super) fn start_and_run<S: Transport, I: Transport>(
-    bus: DynamixelBus<S>,
-    open_imu: impl FnOnce() -> Result<Mti30<I>, (String, String)>,
-    config: DaemonConfig,
-    calibration: Calibration,
-    make_clock: impl FnOnce() -> LoopClock,
-    wait: &mut dyn FnMut(Duration),
-    parts: LoopParts,
+/// On the loop's thread after [`start_loop`]: says on `ready` how start-up ended, then runs the
+/// loop until it ends.
+pub(super) fn run_when_started<S: Transport, I: Transport>(
+    started: Result<ControlLoop<S, I>, StartupError>,
     ready: std::sync::mpsc::SyncSender<Result<(), StartupError>>,
 ) {
-    match start_loop(bus, open_imu, config, calibration, make_clock, wait, parts) {
+    match started {
         Ok(lp) => {
             let _ = ready.send(Ok(()));
             lp.run();
@@ -379,7 +372,7 @@ impl Daemon {
                 let options = imu_options(&config);
                 let imu_config = config.clone();
                 let period = config.control.period();
-                start_and_run(
+                let started = start_loop(
                     bus,
                     move || {
                         let out = options.output;
@@ -407,8 +400,8 @@ impl Daemon {
                         truth: None,
                         world_reset: None,
                     },
-                    ready_tx,
                 );
+                run_when_started(started, ready_tx);
             })
             .map_err(|_| DaemonError::Thread)?;
         Self::finish(service, shared, thread, ready, None)

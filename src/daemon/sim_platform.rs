@@ -13,8 +13,8 @@ use dyret_sim::{SimConfig, SimPort, SimRobot};
 use super::control_loop::{ControlLoop, GroundTruth, LoopClock, ResetFor, SimSpeed, WorldReset};
 pub use super::evaluation_faults::{EvaluationFaults, FaultPlan};
 use super::run::{
-    imu_options, imu_problem, open_mti, parts, start_loop, Daemon, DaemonError, LoopParts, Parts,
-    Signals,
+    imu_options, imu_problem, open_mti, parts, run_when_started, start_loop, Daemon, DaemonError,
+    LoopParts, Parts, Signals,
 };
 use super::startup::StartupError;
 use crate::config::DaemonConfig;
@@ -158,17 +158,10 @@ impl Daemon {
         };
         let thread = std::thread::Builder::new()
             .name("dyret-control".into())
-            .spawn(
-                move || match start_sim_loop(&r, config, calibration, speed, loop_parts) {
-                    Ok(lp) => {
-                        let _ = ready_tx.send(Ok(()));
-                        lp.run();
-                    }
-                    Err(e) => {
-                        let _ = ready_tx.send(Err(e));
-                    }
-                },
-            )
+            .spawn(move || {
+                let started = start_sim_loop(&r, config, calibration, speed, loop_parts);
+                run_when_started(started, ready_tx);
+            })
             .map_err(|_| DaemonError::Thread)?;
         Self::finish(service, shared, thread, ready, Some((robot, mti, planned)))
     }

@@ -338,11 +338,6 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         (s / self.period.as_secs_f64()).round() as u64
     }
 
-    /// `ticks` control ticks in seconds.
-    fn ticks_s(&self, ticks: u64) -> f64 {
-        ticks_to_s(self.period, ticks)
-    }
-
     /// With a way to reset the (simulated) world before an evaluation.
     pub fn with_world_reset(mut self, reset: Option<WorldReset>) -> Self {
         self.world_reset = reset;
@@ -903,7 +898,9 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         let walk = match &self.mode {
             Mode::Walking(w) => Some(WalkStatus {
                 complexity: w.complexity,
-                elapsed_s: w.t0_tick.map_or(0.0, |t0| self.ticks_s(self.tick_no - t0)),
+                elapsed_s: w
+                    .t0_tick
+                    .map_or(0.0, |t0| ticks_to_s(self.period, self.tick_no - t0)),
                 duration_s: w.duration_s,
                 evaluation: w.eval.as_ref().map(|e| e.label.clone()),
             }),
