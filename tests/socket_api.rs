@@ -531,23 +531,30 @@ fn a_subscriber_that_falls_behind_is_told_how_many_events_it_missed() {
     let _server = spawn_server(&path, fake.clone()).unwrap();
     let mut client = Client::connect(&path).unwrap();
     client.request(Request::Subscribe).unwrap();
-    let total = 10_000u64;
-    for i in 0..total {
-        fake.events
-            .send(Event::Warning {
-                detail: i.to_string(),
-            })
-            .unwrap();
-    }
+    // Bursts far beyond the channel's 2 slots but well inside the connection's write queue: the
+    // client reads between bursts, as a live subscriber does, so it is never dropped as a
+    // client that does not read (which an unread 10,000-event burst would be).
+    let (total, burst) = (10_000u64, 500u64);
     let (mut received, mut missed, mut lags) = (0, 0, 0);
-    while received + missed < total {
-        match client.next_event(Duration::from_secs(5)).unwrap() {
-            Some(Event::Lagged { missed: n }) => {
-                missed += n;
-                lags += 1;
+    let mut sent = 0u64;
+    while sent < total {
+        for i in sent..sent + burst {
+            fake.events
+                .send(Event::Warning {
+                    detail: i.to_string(),
+                })
+                .unwrap();
+        }
+        sent += burst;
+        while received + missed < sent {
+            match client.next_event(Duration::from_secs(5)).unwrap() {
+                Some(Event::Lagged { missed: n }) => {
+                    missed += n;
+                    lags += 1;
+                }
+                Some(Event::Warning { .. }) => received += 1,
+                other => panic!("{other:?} after {received} + {missed}"),
             }
-            Some(Event::Warning { .. }) => received += 1,
-            other => panic!("{other:?} after {received} + {missed}"),
         }
     }
     assert_eq!(received + missed, total);
