@@ -30,6 +30,9 @@ enum Command {
     Gait(cli::gait::GaitArgs),
     /// Find every device on a Dynamixel bus: ID, model, firmware and present state.
     Scan(cli::scan::ScanArgs),
+    /// Check the robot on its stand: each servo moved a little and back, the actuators homed,
+    /// the IMU, and each safety rule triggered and seen to act (the daemon must not be running).
+    Selftest(cli::selftest::SelftestArgs),
     /// Run the simulated robot in real time on pseudo-terminals (`--pty`), or benchmark it (`bench`).
     #[cfg(feature = "sim")]
     #[command(long_about = cli::sim::LONG_ABOUT)]
@@ -95,6 +98,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Daemon(args) => cli::daemon::run(&args),
+        Command::Selftest(args) => cli::selftest::run(&args),
         Command::Decode(args) => cli::decode::run(&args),
         Command::Config(args) => cli::config::run(&args),
         Command::Calibrate(args) => cli::calibrate::run(&args),

@@ -216,6 +216,7 @@ impl Drop for Rig {
 #[derive(Debug, Clone, Copy)]
 enum Cmd {
     Rest,
+    Hold,
     TorqueOn,
     TorqueOff,
     Walk,
@@ -229,8 +230,9 @@ enum Cmd {
     RebootServos,
 }
 
-const CMDS: [Cmd; 12] = [
+const CMDS: [Cmd; 13] = [
     Cmd::Rest,
+    Cmd::Hold,
     Cmd::TorqueOn,
     Cmd::TorqueOff,
     Cmd::Walk,
@@ -294,9 +296,11 @@ fn expected(mode: Mode, cmd: Cmd) -> Outcome {
         job: Some(end),
     };
     match (cmd, mode) {
-        (Cmd::Rest | Cmd::TorqueOn, Mode::CoolingDown) => refused(ErrorKind::NotAllowed),
+        (Cmd::Rest | Cmd::Hold | Cmd::TorqueOn, Mode::CoolingDown) => {
+            refused(ErrorKind::NotAllowed)
+        }
         (Cmd::Rest, _) => ok(S::Resting),
-        (Cmd::TorqueOn, _) => ok(S::Holding),
+        (Cmd::Hold | Cmd::TorqueOn, _) => ok(S::Holding),
         (Cmd::TorqueOff, Mode::CoolingDown | Mode::Estopped) => ok(same),
         (Cmd::TorqueOff, _) => ok(S::Idle),
         (Cmd::Walk, Mode::Resting | Mode::Holding) => ok(S::Walking),
@@ -333,6 +337,7 @@ fn run(rig: &mut Rig, cmd: Cmd) -> Outcome {
     let mut job: Option<Receiver<Result<(), EvalFault>>> = None;
     let command = match cmd {
         Cmd::Rest => Command::Rest,
+        Cmd::Hold => Command::Hold(dyret::daemon::control_loop::rest_pose_rad()),
         Cmd::TorqueOn => Command::Torque(true),
         Cmd::TorqueOff => Command::Torque(false),
         Cmd::Walk => Command::Walk {

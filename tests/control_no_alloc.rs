@@ -7,7 +7,8 @@ mod common;
 
 use std::time::Duration;
 
-use dyret::control::{Clock, ControlTick, Sensed, SimClock};
+use dyret::actuators::ActuatorBoard;
+use dyret::control::{Clock, Robot, Sensed, SimClock};
 use dyret::dynamixel::{BusConfig, DynamixelBus};
 use dyret::gait::{Complexity, Gait, Genotype, JointTargets, LegExtensions};
 use dyret::imu::{Mti30, MtiOptions};
@@ -43,7 +44,7 @@ fn a_steady_state_control_tick_allocates_nothing() {
     bus.sync_write_field(&mx::TORQUE_ENABLE, &torque_on)
         .unwrap();
     let imu = Mti30::open(robot.imu_port(), None, MtiOptions::default()).unwrap();
-    let mut tick = ControlTick::new(bus, imu, calibration);
+    let mut tick = Robot::new(bus, imu, ActuatorBoard::new(20), calibration);
     let gait = Gait::new(
         &Genotype::uniform(0.5).unwrap(),
         Complexity::new(0.2).unwrap(),

@@ -65,7 +65,7 @@ proptest! {
         let spec = EvalSpec { distance_m: 100.0, timeout_s: 10.0 };
         sim.prepare(&genes, &spec).unwrap();
         let gait = sim.gait_of(&genes).unwrap();
-        let cal = sim.control().control_tick().calibration().clone();
+        let cal = sim.control().robot().calibration().clone();
         let done = sim.begin_evaluation(&genes, &spec).unwrap();
         // The settling and one whole gait cycle (at most 2 s), checking the goals the servos
         // hold after every tick.

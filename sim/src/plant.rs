@@ -34,6 +34,9 @@ pub struct JointCommand {
     pub d_gain_raw: u16,
     /// Current limit, A.
     pub current_limit_a: f64,
+    /// Largest PWM duty the position controller may ask for, a fraction of full (Goal PWM over
+    /// 885; the MX's Goal PWM caps the drive, and so the torque, in position mode).
+    pub pwm_limit: f64,
 }
 
 impl Default for JointCommand {
@@ -47,6 +50,7 @@ impl Default for JointCommand {
             i_gain_raw: 0,
             d_gain_raw: 0,
             current_limit_a: 6.5,
+            pwm_limit: 1.0,
         }
     }
 }

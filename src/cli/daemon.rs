@@ -76,6 +76,31 @@ fn start_sim(
     anyhow::bail!(super::NO_SIM)
 }
 
+/// The configuration at `path` (default /etc/dyret/dyret.toml) and its calibration; with `sim`
+/// and no `path`, the built-in defaults and the nominal calibration (also when the configured
+/// calibration file does not exist).
+///
+/// # Errors
+/// A configuration or calibration file that cannot be read or is invalid.
+pub fn load_config(
+    path: Option<&std::path::Path>,
+    sim: bool,
+) -> anyhow::Result<(DaemonConfig, Calibration)> {
+    Ok(match (path, sim) {
+        (None, true) => (DaemonConfig::default(), Calibration::nominal()),
+        (path, _) => {
+            let path = path.map_or_else(|| PathBuf::from(DEFAULT_CONFIG_PATH), PathBuf::from);
+            let config = DaemonConfig::load(&path)?;
+            let calibration = if sim && !config.paths.calibration_file.exists() {
+                Calibration::nominal()
+            } else {
+                Calibration::load(&config.paths.calibration_file)?
+            };
+            (config, calibration)
+        }
+    })
+}
+
 /// Runs the daemon until SIGTERM/SIGINT.
 pub fn run(args: &DaemonArgs) -> anyhow::Result<()> {
     tracing_subscriber::fmt()
@@ -87,21 +112,7 @@ pub fn run(args: &DaemonArgs) -> anyhow::Result<()> {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .init();
-    let (mut config, calibration) = match (&args.config, args.sim) {
-        (None, true) => (DaemonConfig::default(), Calibration::nominal()),
-        (path, _) => {
-            let path = path
-                .clone()
-                .unwrap_or_else(|| PathBuf::from(DEFAULT_CONFIG_PATH));
-            let config = DaemonConfig::load(&path)?;
-            let calibration = if args.sim && !config.paths.calibration_file.exists() {
-                Calibration::nominal()
-            } else {
-                Calibration::load(&config.paths.calibration_file)?
-            };
-            (config, calibration)
-        }
-    };
+    let (mut config, calibration) = load_config(args.config.as_deref(), args.sim)?;
     if let Some(s) = &args.socket {
         config.paths.socket = s.clone();
     }

@@ -14,6 +14,7 @@ pub mod gait;
 pub mod grid;
 pub mod report;
 pub mod scan;
+pub mod selftest;
 #[cfg(feature = "sim")]
 pub mod sim;
 #[cfg(feature = "sim")]

@@ -138,6 +138,40 @@ impl<S: Transport, I: Transport> SteppedLoop<S, I> {
         &mut self.control
     }
 
+    /// The control period it steps at.
+    pub fn period(&self) -> Duration {
+        self.period
+    }
+
+    /// Runs `ticks` ticks; false if the loop ended.
+    pub fn step_ticks(&mut self, ticks: u64) -> bool {
+        (0..ticks).all(|_| self.control.step())
+    }
+
+    /// Runs ticks until `done` holds for the loop or `limit` of loop time passed; whether it
+    /// held.
+    pub fn step_until(
+        &mut self,
+        limit: Duration,
+        mut done: impl FnMut(&mut ControlLoop<S, I>) -> bool,
+    ) -> bool {
+        for _ in 0..=self.limit_ticks(limit) {
+            if done(&mut self.control) {
+                return true;
+            }
+            if !self.control.step() {
+                return false;
+            }
+        }
+        done(&mut self.control)
+    }
+
+    /// Ends the loop as the daemon's does at shutdown (rest pose, torque off, the bus watchdog
+    /// disarmed).
+    pub fn shut_down(&mut self) {
+        self.control.shut_down();
+    }
+
     fn limit_ticks(&self, limit: Duration) -> u64 {
         let p = self.period.as_nanos().max(1);
         u64::try_from(limit.as_nanos() / p).unwrap_or(u64::MAX)

@@ -18,6 +18,7 @@ pub mod notify;
 pub mod operator;
 pub mod run;
 pub mod safety;
+pub mod selftest;
 pub mod service;
 #[cfg(feature = "sim")]
 pub mod sim_platform;

@@ -15,7 +15,6 @@ use super::control_loop::{
 use super::service::DaemonService;
 use super::startup::{self, StartupError, StartupOptions};
 use crate::config::{DaemonConfig, ImuBaud};
-use crate::control::ControlTick;
 use crate::dynamixel::{BusConfig, DynamixelBus};
 use crate::imu::{serial_baud_switch, Mti30, MtiOptions};
 use crate::robot::Calibration;
@@ -222,16 +221,15 @@ pub fn start_loop<S: Transport, I: Transport>(
     options.estop = Some(shared.estop_signal.clone());
     options.terminate = Some(shared.terminate_signal.clone());
     let devices = startup::bring_up(bus, open_imu, &calibration, &options, wait)?;
-    let mut tick = ControlTick::new(devices.bus, devices.imu, calibration);
-    let port = tick.bus.transport().name().to_owned();
-    let ids = tick.servo_ids();
+    let mut robot = devices.robot;
+    let port = robot.port_name().to_owned();
     let estop = shared.estop_signal.clone();
     let terminate = shared.terminate_signal.clone();
     let reached = if devices.estopped {
         Ok(false)
     } else {
         startup::move_slowly(
-            &mut tick,
+            &mut robot,
             &rest_pose_rad(),
             0.05,
             Duration::from_secs(10),
@@ -244,43 +242,39 @@ pub fn start_loop<S: Transport, I: Transport>(
     };
     if terminate.load(std::sync::atomic::Ordering::SeqCst) && !devices.estopped {
         tracing::warn!("SIGTERM/SIGINT during start-up: torque off");
-        let _ = startup::torque(&mut tick.bus, &ids, false);
+        let _ = robot.torque(false);
         return Err(StartupError::Interrupted);
     }
     if estop.load(std::sync::atomic::Ordering::SeqCst) {
         // Torque off now; the loop latches the e-stop at its first tick (the flag stays set).
         tracing::warn!("e-stop during start-up: torque off");
-        let _ = startup::broadcast_torque_off(&mut tick.bus);
+        let _ = robot.torque_off_everywhere();
     }
     match reached {
         Ok(true) => tracing::info!("at the rest pose"),
         Ok(false) => tracing::warn!("rest pose not reached; holding the present goals"),
         Err(e) => {
-            let _ = startup::torque(&mut tick.bus, &ids, false);
+            let _ = robot.torque(false);
             return Err(StartupError::Bus {
                 port,
                 problem: format!("moving to the rest pose: {e}"),
             });
         }
     }
-    if let Err(e) = startup::set_profile_velocity(
-        &mut tick.bus,
-        &ids,
-        config.servo_settings.slow_move_profile_velocity_rpm,
-    )
-    .and_then(|()| {
-        startup::arm_bus_watchdog(&mut tick.bus, &ids, config.servo_settings.bus_watchdog_ms)
-    }) {
-        let _ = startup::torque(&mut tick.bus, &ids, false);
+    let settings = &config.servo_settings;
+    if let Err(e) = robot
+        .set_profile_velocity(settings.slow_move_profile_velocity_rpm)
+        .and_then(|()| robot.arm_bus_watchdog(settings.bus_watchdog_ms))
+    {
+        let _ = robot.torque(false);
         return Err(StartupError::Bus {
             port,
             problem: format!("arming the bus watchdog: {e}"),
         });
     }
-    let _ = tick.drain_imu();
+    let _ = robot.drain_imu();
     Ok(ControlLoop::new(
-        tick,
-        devices.board,
+        robot,
         make_clock(),
         config,
         backend,
@@ -307,6 +301,88 @@ pub(super) fn run_when_started<S: Transport, I: Transport>(
             let _ = ready.send(Err(e));
         }
     }
+}
+
+/// The robot's serial ports, open: the servo bus and the MTi-30's line.
+pub struct HardwarePorts {
+    servo: SerialTransport,
+    imu: SerialTransport,
+    imu_path: String,
+    probe_imu_baud: bool,
+}
+
+impl HardwarePorts {
+    /// Opens the ports of `config`.
+    ///
+    /// # Errors
+    /// A port that cannot be opened, named.
+    pub fn open(config: &DaemonConfig) -> Result<Self, DaemonError> {
+        let servo_port = config.servo_bus.port.display().to_string();
+        let servo = SerialTransport::open(&servo_port, config.servo_bus.baud)
+            .map_err(|e| DaemonError::Port(format!("servo bus {servo_port}: {e}")))?;
+        let imu_path = config.imu.port.display().to_string();
+        let (imu_baud, probe_imu_baud) = match config.imu.baud {
+            ImuBaud::Fixed(b) => (b, false),
+            ImuBaud::Probe => (115_200, true),
+        };
+        let imu = SerialTransport::open(&imu_path, imu_baud)
+            .map_err(|e| DaemonError::Port(format!("IMU {imu_path}: {e}")))?;
+        Ok(Self {
+            servo,
+            imu,
+            imu_path,
+            probe_imu_baud,
+        })
+    }
+}
+
+/// Start-up on the robot's serial ports and the control loop over them (not yet running), on
+/// the wall clock: the daemon's thread runs it, the self-test steps it.
+///
+/// # Errors
+/// Why start-up failed (torque is off then).
+pub fn start_hardware_loop(
+    ports: HardwarePorts,
+    config: DaemonConfig,
+    calibration: Calibration,
+    parts: LoopParts,
+) -> Result<ControlLoop<SerialTransport, SerialTransport>, StartupError> {
+    let HardwarePorts {
+        servo,
+        imu,
+        imu_path,
+        probe_imu_baud,
+    } = ports;
+    let bus_config = BusConfig {
+        usb_margin: Duration::from_millis(u64::from(config.servo_bus.usb_margin_ms)),
+        ..BusConfig::default()
+    };
+    let bus = DynamixelBus::new(servo, bus_config);
+    let options = imu_options(&config);
+    let imu_config = config.clone();
+    let period = config.control.period();
+    start_loop(
+        bus,
+        move || {
+            let out = options.output;
+            let r = if probe_imu_baud {
+                Mti30::probe(imu, serial_baud_switch(), options).and_then(|mut m| {
+                    m.set_filter_profile(imu_config.imu.filter_profile.xbus_number())?;
+                    m.configure_output(&out)?;
+                    m.start_measurement()?;
+                    Ok(m)
+                })
+            } else {
+                open_mti(imu, Some(serial_baud_switch()), options, &imu_config)
+            };
+            r.map_err(|e| (imu_path, imu_problem(&imu_config, &e)))
+        },
+        config,
+        calibration,
+        move || LoopClock::wall(period),
+        &mut std::thread::sleep,
+        parts,
+    )
 }
 
 pub(super) struct Parts {
@@ -342,16 +418,7 @@ impl Daemon {
         calibration: Calibration,
         signals: impl Into<Signals>,
     ) -> Result<Self, DaemonError> {
-        let servo_port = config.servo_bus.port.display().to_string();
-        let servo = SerialTransport::open(&servo_port, config.servo_bus.baud)
-            .map_err(|e| DaemonError::Port(format!("servo bus {servo_port}: {e}")))?;
-        let imu_path = config.imu.port.display().to_string();
-        let (imu_baud, probe) = match config.imu.baud {
-            ImuBaud::Fixed(b) => (b, false),
-            ImuBaud::Probe => (115_200, true),
-        };
-        let imu = SerialTransport::open(&imu_path, imu_baud)
-            .map_err(|e| DaemonError::Port(format!("IMU {imu_path}: {e}")))?;
+        let ports = HardwarePorts::open(&config)?;
         let p = parts("hardware", &config, signals.into());
         let (ready_tx, ready) = sync_channel(1);
         let Parts {
@@ -360,47 +427,18 @@ impl Daemon {
             commands,
             service,
         } = p;
-        let shared2 = shared.clone();
+        let loop_parts = LoopParts {
+            backend: "hardware",
+            shared: shared.clone(),
+            events,
+            commands,
+            truth: None,
+            world_reset: None,
+        };
         let thread = std::thread::Builder::new()
             .name("dyret-control".into())
             .spawn(move || {
-                let bus_config = BusConfig {
-                    usb_margin: Duration::from_millis(u64::from(config.servo_bus.usb_margin_ms)),
-                    ..BusConfig::default()
-                };
-                let bus = DynamixelBus::new(servo, bus_config);
-                let options = imu_options(&config);
-                let imu_config = config.clone();
-                let period = config.control.period();
-                let started = start_loop(
-                    bus,
-                    move || {
-                        let out = options.output;
-                        let r = if probe {
-                            Mti30::probe(imu, serial_baud_switch(), options).and_then(|mut m| {
-                                m.set_filter_profile(imu_config.imu.filter_profile.xbus_number())?;
-                                m.configure_output(&out)?;
-                                m.start_measurement()?;
-                                Ok(m)
-                            })
-                        } else {
-                            open_mti(imu, Some(serial_baud_switch()), options, &imu_config)
-                        };
-                        r.map_err(|e| (imu_path, imu_problem(&imu_config, &e)))
-                    },
-                    config,
-                    calibration,
-                    move || LoopClock::wall(period),
-                    &mut std::thread::sleep,
-                    LoopParts {
-                        backend: "hardware",
-                        shared: shared2,
-                        events,
-                        commands,
-                        truth: None,
-                        world_reset: None,
-                    },
-                );
+                let started = start_hardware_loop(ports, config, calibration, loop_parts);
                 run_when_started(started, ready_tx);
             })
             .map_err(|_| DaemonError::Thread)?;

@@ -76,6 +76,11 @@ impl Safety {
         }
     }
 
+    /// Replaces the limits; what is active stays so until its condition clears under them.
+    pub fn set_limits(&mut self, limits: LimitsConfig) {
+        self.limits = limits;
+    }
+
     /// The warnings that hold now (for the status): each servo still warm, at its present
     /// temperature. A warning that no longer holds is not listed.
     pub fn warnings(&self) -> Vec<String> {

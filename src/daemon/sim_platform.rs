@@ -105,7 +105,14 @@ pub fn start_sim_loop(
         config,
         calibration,
         move || LoopClock::sim(clock_robot, period, speed),
-        &mut |d| wait_robot.advance_by(d),
+        // Start-up's waits at the loop's pace too: at `--sim-speed 1` it takes as long as on
+        // the robot.
+        &mut |d| {
+            if let SimSpeed::Times(x) = speed {
+                std::thread::sleep(d.div_f64(x));
+            }
+            wait_robot.advance_by(d);
+        },
         parts,
     )
 }
@@ -180,4 +187,43 @@ impl Daemon {
     pub fn sim_evaluation_faults(&self) -> Option<&EvaluationFaults> {
         self.sim.as_ref().map(|(_, _, p)| p)
     }
+}
+
+/// How high the self-test's stand holds the simulated robot's feet, m.
+pub const STAND_CLEARANCE_M: f64 = 0.1;
+
+/// The self-test on a simulated DyRET held on a stand (trunk fixed, feet [`STAND_CLEARANCE_M`]
+/// above the ground), as on the robot; `after_start` acts on the simulated robot once start-up is
+/// done (fault injection: a servo silenced, …).
+///
+/// # Errors
+/// `after_start`'s error, the world, or a start-up failure.
+pub fn selftest_sim(
+    config: DaemonConfig,
+    calibration: Calibration,
+    options: &super::selftest::SelfTestOptions,
+    after_start: impl FnOnce(&SimRobot) -> Result<(), String>,
+) -> Result<super::selftest::SelfTestReport, DaemonError> {
+    use super::selftest::{run_selftest, selftest_config, selftest_parts, SelfTestRig};
+    let config = selftest_config(config, options);
+    let period = config.control.period();
+    let world = WorldConfig {
+        on_stand_clearance_m: Some(STAND_CLEARANCE_M),
+        ..WorldConfig::default()
+    };
+    let (robot, _mti) = build_sim_robot(world).map_err(DaemonError::Sim)?;
+    let (parts, events, commands) = selftest_parts("sim", &config);
+    let shared = parts.shared.clone();
+    let control = start_sim_loop(&robot, config, calibration, SimSpeed::Max, parts)?;
+    after_start(&robot).map_err(DaemonError::Sim)?;
+    let idle_robot = robot.clone();
+    let mut idle = move |d| idle_robot.advance_by(d);
+    let rig = SelfTestRig {
+        driver: super::evaluator::SteppedLoop::new(control, commands, period),
+        events,
+        shared,
+        idle: &mut idle,
+        backend: "sim",
+    };
+    Ok(run_selftest(rig, options))
 }

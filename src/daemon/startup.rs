@@ -14,7 +14,7 @@
 //! 6. optionally home the actuators (torque on, so the robot stands), waiting with `wait`.
 //!
 //! [`move_slowly`] then takes the servos to a pose at the slow Profile Velocity (the daemon's
-//! rest pose), and [`arm_bus_watchdog`] arms the servos' bus watchdog last: once it is armed the
+//! rest pose), and [`Robot::arm_bus_watchdog`] arms the servos' bus watchdog last: once it is armed the
 //! control loop's traffic must not stop, or the servos hold still by themselves.
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -22,18 +22,17 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use dyret_firmware_protocol::control_table::mx;
-use dyret_firmware_protocol::dynamixel::BROADCAST_ID;
 
 use crate::actuators::{ActuatorBoard, ActuatorError, ChannelSet};
 use crate::config::ServoSettings;
-use crate::control::ControlTick;
+use crate::control::servo_bus::{
+    broadcast_torque_off, configure_servo, hold_present, profile_velocity_raw, torque,
+};
+use crate::control::Robot;
 use crate::dynamixel::{BusError, DeviceModel, DynamixelBus};
 use crate::imu::{ImuSample, Mti30};
 use crate::robot::{Calibration, Joint, JointKind, JOINT_COUNT};
 use crate::transport::Transport;
-
-/// rpm per raw Profile Velocity unit of the MX series.
-const RPM_PER_PROFILE_UNIT: f64 = 0.229;
 
 /// What start-up does beyond the always-needed steps.
 #[derive(Debug, Clone)]
@@ -132,15 +131,6 @@ pub fn expected_model(joint: Joint) -> DeviceModel {
     }
 }
 
-/// Profile Velocity raw value for `rpm` (0 = unlimited).
-pub fn profile_velocity_raw(rpm: f64) -> i64 {
-    if rpm.is_finite() && rpm > 0.0 {
-        ((rpm / RPM_PER_PROFILE_UNIT).round() as i64).max(1)
-    } else {
-        0
-    }
-}
-
 fn problem_of(e: &BusError, what: &str) -> String {
     match e {
         BusError::Timeout { .. } => format!("no reply to {what}"),
@@ -150,12 +140,8 @@ fn problem_of(e: &BusError, what: &str) -> String {
 
 /// The brought-up devices.
 pub struct Devices<S: Transport, I: Transport> {
-    /// The servo bus (servos and the actuator board), torque on.
-    pub bus: DynamixelBus<S>,
-    /// The IMU, measuring.
-    pub imu: Mti30<I>,
-    /// The actuator board.
-    pub board: ActuatorBoard,
+    /// The robot: servos (torque on), the actuator board and the IMU (measuring).
+    pub robot: Robot<S, I>,
     /// An e-stop arrived during start-up: torque is off, the rest of start-up was skipped.
     pub estopped: bool,
 }
@@ -174,85 +160,6 @@ impl StartupOptions {
             .as_ref()
             .is_some_and(|f| f.load(Ordering::SeqCst))
     }
-}
-
-/// The per-servo settings start-up and every re-configuration apply: Return Delay Time (EEPROM:
-/// kept over a reboot, so only where asked), Status Return Level and, with `gains`, the position
-/// PID gains of the joint's kind (RAM: lost on a reboot).
-///
-/// # Errors
-/// The step that failed (its control-table name) and the bus error.
-pub fn configure_servo<S: Transport>(
-    bus: &mut DynamixelBus<S>,
-    id: u8,
-    joint: Joint,
-    return_delay: Option<Duration>,
-    status_return_level: u8,
-    gains: Option<&ServoSettings>,
-) -> Result<(), (&'static str, BusError)> {
-    if let Some(d) = return_delay {
-        bus.set_return_delay(id, d)
-            .map_err(|e| ("setting Return Delay Time", e))?;
-    }
-    bus.set_status_return_level(id, status_return_level)
-        .map_err(|e| ("setting Status Return Level", e))?;
-    if let Some(s) = gains {
-        let kind = joint.kind;
-        for (field, value) in [
-            (&mx::POSITION_P_GAIN, s.position_p_gain.get(kind)),
-            (&mx::POSITION_I_GAIN, s.position_i_gain.get(kind)),
-            (&mx::POSITION_D_GAIN, s.position_d_gain.get(kind)),
-        ] {
-            bus.write_field(id, field, i64::from(value))
-                .map_err(|e| (field.name, e))?;
-        }
-    }
-    Ok(())
-}
-
-/// Broadcast Torque Enable 0 (the e-stop; it also clears the board's Channel Enable[0]).
-///
-/// # Errors
-/// The bus.
-pub fn broadcast_torque_off<S: Transport>(bus: &mut DynamixelBus<S>) -> Result<(), BusError> {
-    bus.write_field(BROADCAST_ID, &mx::TORQUE_ENABLE, 0)?;
-    // Done means on the wire: an e-stop is confirmed only once every servo has the bytes.
-    bus.wait_sent()
-}
-
-/// Writes every servo's present position (clamped to its calibrated limits) as its goal, so
-/// that torque on holds the joints where they are, not at a goal left by an earlier run.
-///
-/// # Errors
-/// The bus, or a servo missing from the reply.
-pub fn hold_present<S: Transport>(
-    bus: &mut DynamixelBus<S>,
-    calibration: &Calibration,
-) -> Result<(), String> {
-    let ids = calibration.servo_ids();
-    let reply = bus
-        .sync_read(
-            mx::PRESENT_POSITION.address,
-            u16::from(mx::PRESENT_POSITION.size),
-            &ids,
-        )
-        .map_err(|e| e.to_string())?;
-    let mut goals = [(0u8, 0i64); JOINT_COUNT];
-    for (i, &id) in ids.iter().enumerate() {
-        let joint = Joint::ALL[i];
-        let raw = match reply.field(id, &mx::PRESENT_POSITION) {
-            Some(Ok(v)) => v,
-            Some(Err(e)) => return Err(format!("servo {id} ({joint}): {e}")),
-            None => return Err(format!("servo {id} ({joint}): no reply")),
-        };
-        let ticks = crate::robot::Ticks(i32::try_from(raw).unwrap_or(i32::MAX));
-        let goal = calibration
-            .rad_to_ticks(joint, calibration.ticks_to_rad(joint, ticks))
-            .map_err(|e| e.to_string())?;
-        goals[i] = (id, i64::from(goal.ticks.0));
-    }
-    bus.sync_write_field(&mx::GOAL_POSITION, &goals)
-        .map_err(|e| e.to_string())
 }
 
 /// Brings the devices up (see the [module docs](self)). `open_imu` opens the MTi-30 into
@@ -358,9 +265,7 @@ pub fn bring_up<S: Transport, I: Transport, E: std::fmt::Display>(
     // From here on torque is on: any failure turns it off again before reporting.
     match home(&mut bus, &board, &mut imu, options, &port, wait) {
         Ok(estopped) => Ok(Devices {
-            bus,
-            imu,
-            board,
+            robot: Robot::new(bus, imu, board, calibration.clone()),
             estopped,
         }),
         Err(e) => {
@@ -433,89 +338,6 @@ fn home<S: Transport, I: Transport>(
     Ok(false)
 }
 
-/// Torque on or off on the servos `ids` by ONE Sync Write of Torque Enable (never a broadcast
-/// Write: address 64 is also the actuator board's Channel Enable).
-///
-/// # Errors
-/// The bus.
-pub fn torque<S: Transport>(
-    bus: &mut DynamixelBus<S>,
-    ids: &[u8; JOINT_COUNT],
-    on: bool,
-) -> Result<(), BusError> {
-    let values = ids.map(|id| (id, i64::from(on)));
-    bus.sync_write_field(&mx::TORQUE_ENABLE, &values)
-}
-
-/// Profile Velocity of every servo by one Sync Write, rpm (0 = unlimited).
-///
-/// # Errors
-/// The bus.
-pub fn set_profile_velocity<S: Transport>(
-    bus: &mut DynamixelBus<S>,
-    ids: &[u8; JOINT_COUNT],
-    rpm: f64,
-) -> Result<(), BusError> {
-    let raw = profile_velocity_raw(rpm);
-    let values = ids.map(|id| (id, raw));
-    bus.sync_write_field(&mx::PROFILE_VELOCITY, &values)
-}
-
-/// Arms (or, with 0 ms, disarms) the servos' Bus Watchdog by one Sync Write.
-///
-/// # Errors
-/// The bus.
-pub fn arm_bus_watchdog<S: Transport>(
-    bus: &mut DynamixelBus<S>,
-    ids: &[u8; JOINT_COUNT],
-    watchdog_ms: u32,
-) -> Result<(), BusError> {
-    let raw = i64::from((watchdog_ms / 20).min(127));
-    let values = ids.map(|id| (id, raw));
-    bus.sync_write_field(&mx::BUS_WATCHDOG, &values)
-}
-
-/// Bus Watchdog reads above this (255, i.e. −1) once it has tripped.
-const WATCHDOG_MAX_RAW: i64 = 127;
-
-/// The servos whose Bus Watchdog has tripped: the host was silent for longer than the watchdog,
-/// so they stopped where they were (Goal Position := Present Position) and refuse goal writes
-/// until the watchdog is cleared ([`rearm_bus_watchdog`]). One Sync Read of one byte; a servo
-/// that does not answer is not listed (the comm-failure rule deals with it).
-///
-/// # Errors
-/// The bus as a whole.
-pub fn tripped_bus_watchdogs<S: Transport>(
-    bus: &mut DynamixelBus<S>,
-    ids: &[u8; JOINT_COUNT],
-) -> Result<Vec<u8>, BusError> {
-    let reply = bus.sync_read(
-        mx::BUS_WATCHDOG.address,
-        u16::from(mx::BUS_WATCHDOG.size),
-        ids,
-    )?;
-    Ok(ids
-        .iter()
-        .copied()
-        .filter(
-            |&id| matches!(reply.field(id, &mx::BUS_WATCHDOG), Some(Ok(v)) if v > WATCHDOG_MAX_RAW),
-        )
-        .collect())
-}
-
-/// Clears a tripped Bus Watchdog (only writing 0 does) and arms it again, one Sync Write each.
-///
-/// # Errors
-/// The bus.
-pub fn rearm_bus_watchdog<S: Transport>(
-    bus: &mut DynamixelBus<S>,
-    ids: &[u8; JOINT_COUNT],
-    watchdog_ms: u32,
-) -> Result<(), BusError> {
-    arm_bus_watchdog(bus, ids, 0)?;
-    arm_bus_watchdog(bus, ids, watchdog_ms)
-}
-
 /// Moves the servos to `pose_rad` at the slow Profile Velocity already set and waits (ticking
 /// `wait` between reads) until every joint is within `tolerance_rad`, the joints stopped short
 /// of it (none moved more than [`SETTLED_RAD`] in [`SETTLED_FOR`]: a leg held off its goal by
@@ -525,7 +347,7 @@ pub fn rearm_bus_watchdog<S: Transport>(
 /// # Errors
 /// A NaN angle or the bus.
 pub fn move_slowly<S: Transport, I: Transport>(
-    tick: &mut ControlTick<S, I>,
+    tick: &mut Robot<S, I>,
     pose_rad: &[f64; JOINT_COUNT],
     tolerance_rad: f64,
     timeout: Duration,

@@ -629,6 +629,13 @@ impl Calibration {
         (Ticks(a.min(b)), Ticks(a.max(b)))
     }
 
+    /// The calibrated limits of `joint`, rad, `(lower, upper)`.
+    #[must_use]
+    pub fn limits_rad(&self, joint: Joint) -> (f64, f64) {
+        let l = self.joints[joint.index()].limits_rad;
+        (l.lower, l.upper)
+    }
+
     /// True if `angle_rad` is within the joint's limits.
     #[must_use]
     pub fn within_limits(&self, joint: Joint, angle_rad: f64) -> bool {

@@ -42,6 +42,9 @@ pub const WATCHDOG_TRIPPED: u8 = 255;
 /// How long the current must sit at Current Limit before the overload bit latches.
 pub const OVERLOAD_TIME: Duration = Duration::from_secs(1);
 /// Position error (ticks) within which Moving Status reports "in position".
+/// Goal PWM of 100 % duty.
+const PWM_FULL_RAW: f64 = 885.0;
+
 const IN_POSITION_TICKS: i64 = 20;
 /// 214.577 rev/min² in rad/s².
 const ACCEL_STEP_RAD_S2: f64 = 214.577 * std::f64::consts::TAU / 3600.0;
@@ -243,7 +246,7 @@ impl EmulatedServo {
         units::ticks_to_rad(unoffset.saturating_sub(CENTRE_TICKS)) * self.sign()
     }
 
-    /// Hands the control table's goals, torque, gains and profiles to the plant.
+    /// Hands the control table's goals, torque, gains, profiles and PWM cap to the plant.
     fn push_command(&self, ctx: &mut Ctx<'_>) {
         let profile_velocity = self.mem.u32_at(mx::PROFILE_VELOCITY.address);
         let profile_acceleration = self.mem.u32_at(mx::PROFILE_ACCELERATION.address);
@@ -263,6 +266,9 @@ impl EmulatedServo {
             current_limit_a: units::current_raw_to_ma(
                 self.mem.i16_at(mx::CURRENT_LIMIT_MX64.address),
             ) / 1000.0,
+            // Goal PWM (at most PWM Limit, which its write range enforces) over 100 % duty.
+            pwm_limit: f64::from(self.mem.i16_at(mx::GOAL_PWM.address).unsigned_abs())
+                / PWM_FULL_RAW,
         };
         ctx.plant.command_joint(self.joint, &command);
     }

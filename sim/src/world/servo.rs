@@ -136,8 +136,9 @@ impl Servo {
         } else {
             self.integral = 0.0;
         }
-        let pwm = (kp * err_ticks + ki * self.integral + kd * derr_ticks_cycle)
-            .clamp(-PWM_FULL, PWM_FULL);
+        let pwm_max = PWM_FULL * c.pwm_limit.clamp(0.0, 1.0);
+        let pwm =
+            (kp * err_ticks + ki * self.integral + kd * derr_ticks_cycle).clamp(-pwm_max, pwm_max);
         let duty = pwm / PWM_FULL;
 
         let b = self.back_emf_damping();

@@ -24,7 +24,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
     pub(super) fn apply(&mut self, command: Command) -> Result<u64, ApiError> {
         let now = self.tick_no;
         match command {
-            Command::Rest | Command::Torque(true) => {
+            Command::Rest | Command::Torque(true) | Command::Hold(_) => {
                 if matches!(self.mode, Mode::CoolingDown)
                     || self.safety.is_active(FaultKind::Overheated)
                 {
@@ -41,16 +41,19 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 self.safety.clear(FaultKind::Fall);
                 if matches!(self.mode, Mode::Estopped) {
                     // The e-stop's broadcast also cleared the board's Channel Enable[0].
-                    if let Err(e) = self.board.enable(&mut self.tick.bus, ChannelSet::ALL, true) {
+                    if let Err(e) = self.robot.enable_actuators(true) {
                         tracing::warn!(error = %e, "re-enabling the actuator channels failed");
                     }
                 }
                 // Slowly, whatever the walking profile was.
                 self.profile(true);
-                if !rest {
+                if let Command::Hold(pose) = &command {
+                    // Goals are clamped to the calibrated limits when written.
+                    self.hold_rad = *pose;
+                } else if !rest {
                     // Hold where the joints are (a servo that did not answer: its last goal).
                     let present = self.sensed.record.joint_position_rad;
-                    let last = self.tick.last_goal_ticks_rad();
+                    let last = self.robot.last_goal_rad();
                     self.hold_rad = std::array::from_fn(|i| {
                         if self.sensed.servos[i].answered {
                             present[i]
@@ -60,10 +63,10 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     });
                 }
                 self.torque(true);
-                if rest {
-                    self.set_mode(Mode::Resting, "rest");
-                } else {
-                    self.set_mode(Mode::Holding, "torque on");
+                match command {
+                    Command::Rest => self.set_mode(Mode::Resting, "rest"),
+                    Command::Hold(_) => self.set_mode(Mode::Holding, "holding a commanded pose"),
+                    _ => self.set_mode(Mode::Holding, "torque on"),
                 }
                 Ok(now)
             }
@@ -123,7 +126,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             Command::Stop => {
                 let had_job = self.job.is_some();
                 if self.end_walk("stop").is_some() || had_job {
-                    self.hold_rad = self.tick.last_goal_ticks_rad();
+                    self.hold_rad = self.robot.last_goal_rad();
                     self.set_mode(Mode::Holding, "stop");
                 }
                 Ok(now)
@@ -135,11 +138,9 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                         format!("cannot change leg lengths while {:?}", self.mode.state()),
                     );
                 }
-                self.board
-                    .set_lengths_mm(&mut self.tick.bus, &mm)
-                    .map_err(|e| {
-                        ApiError::new(ErrorKind::Failed, format!("actuator board: {e}"))
-                    })?;
+                self.robot.set_leg_lengths_mm(&mm).map_err(|e| {
+                    ApiError::new(ErrorKind::Failed, format!("actuator board: {e}"))
+                })?;
                 self.lengths_moving = true;
                 Ok(now)
             }
@@ -174,14 +175,14 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                         // a robot still lying down faults the preparation as a fall).
                         reset(&self.rest_rad, ResetFor::StandUp);
                         self.hold_rad = self.rest_rad;
-                        let _ = self.tick.drain_imu();
+                        let _ = self.robot.drain_imu();
                         self.fall_grace_until_tick = self.tick_no + self.ticks_of(FALL_GRACE_S);
                     }
                 }
                 // A fall is over once the robot is prepared again (the operator resets it).
                 self.safety.clear(FaultKind::Fall);
                 if let Some(mm) = lengths_mm {
-                    if let Err(e) = self.board.set_lengths_mm(&mut self.tick.bus, &mm) {
+                    if let Err(e) = self.robot.set_leg_lengths_mm(&mm) {
                         let _ = done.try_send(Err(EvalFault::CommFailure {
                             detail: format!("actuator board: {e}"),
                         }));
@@ -232,7 +233,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 if let Some(reset) = &self.world_reset {
                     // The operator confirmed the reset: on the sim, the world is reset.
                     reset(&start, ResetFor::Evaluation);
-                    let _ = self.tick.drain_imu();
+                    let _ = self.robot.drain_imu();
                     self.safety.clear(FaultKind::Fall);
                     self.fall_grace_until_tick = self.tick_no + self.ticks_of(FALL_GRACE_S);
                 }
@@ -284,7 +285,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 }
                 self.torque(false);
                 for &id in &self.ids {
-                    if let Err(e) = self.tick.bus.reboot(id) {
+                    if let Err(e) = self.robot.reboot(id) {
                         tracing::warn!(id, error = %e, "reboot");
                     }
                 }
@@ -308,7 +309,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     let _ = done.try_send(Err(fault));
                     return Ok(now);
                 }
-                if let Err(e) = self.board.home(&mut self.tick.bus, ChannelSet::ALL) {
+                if let Err(e) = self.robot.home_actuators() {
                     let _ = done.try_send(Err(EvalFault::CommFailure {
                         detail: format!("actuator board: {e}"),
                     }));
@@ -356,20 +357,15 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 failed(format!("servo {id} ({joint}): {step}: {e}"))
             };
             tracing::warn!(id, joint = %joint, "rebooting after a hardware alert");
-            self.tick.bus.reboot(id).map_err(|e| what("reboot", e))?;
+            self.robot.reboot(id).map_err(|e| what("reboot", e))?;
             // Return Delay Time is in EEPROM: the reboot kept it.
-            startup::configure_servo(
-                &mut self.tick.bus,
-                id,
-                joint,
-                None,
-                s.status_return_level,
-                Some(&s),
-            )
-            .map_err(|(step, e)| what(step, e))?;
+            self.robot
+                .configure_servo(i, &s, false)
+                .map_err(|(step, e)| what(step, e))?;
         }
         self.profile(true);
-        startup::arm_bus_watchdog(&mut self.tick.bus, &self.ids, s.bus_watchdog_ms)
+        self.robot
+            .arm_bus_watchdog(s.bus_watchdog_ms)
             .map_err(|e| failed(format!("arming the bus watchdog: {e}")))?;
         self.safety.clear(FaultKind::HardwareAlert);
         for &i in &alerting {

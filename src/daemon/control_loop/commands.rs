@@ -58,6 +58,9 @@ pub type EvaluationDone = SyncSender<Result<Vec<SampleRecord>, EvalFault>>;
 pub enum Command {
     /// Slowly to the rest pose and hold it (torque on); clears the e-stop latch.
     Rest,
+    /// Slowly to a pose, rad (joint order; each goal clamped to its calibrated limits), and
+    /// hold it, torque on; clears the e-stop latch as [`Command::Rest`] does.
+    Hold([f64; crate::robot::JOINT_COUNT]),
     /// Torque on (hold the present pose) or off; on clears the e-stop latch.
     Torque(bool),
     /// Walk `gait` for `duration_s`, then hold.

@@ -8,27 +8,18 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
     fn reconfigure_servos(&mut self) -> Result<(), EvalFault> {
         let s = self.config.servo_settings.clone();
         for (i, &id) in self.ids.iter().enumerate() {
-            startup::configure_servo(
-                &mut self.tick.bus,
-                id,
-                Joint::ALL[i],
-                Some(Duration::from_micros(u64::from(s.return_delay_us))),
-                s.status_return_level,
-                Some(&s),
-            )
-            .map_err(|(step, e)| EvalFault::CommFailure {
-                detail: format!("configuring servo {id} after the reboot: {step}: {e}"),
-            })?;
+            self.robot
+                .configure_servo(i, &s, true)
+                .map_err(|(step, e)| EvalFault::CommFailure {
+                    detail: format!("configuring servo {id} after the reboot: {step}: {e}"),
+                })?;
         }
-        startup::set_profile_velocity(
-            &mut self.tick.bus,
-            &self.ids,
-            s.slow_move_profile_velocity_rpm,
-        )
-        .and_then(|()| startup::arm_bus_watchdog(&mut self.tick.bus, &self.ids, s.bus_watchdog_ms))
-        .map_err(|e| EvalFault::CommFailure {
-            detail: format!("after the reboot: {e}"),
-        })
+        self.robot
+            .set_profile_velocity(s.slow_move_profile_velocity_rpm)
+            .and_then(|()| self.robot.arm_bus_watchdog(s.bus_watchdog_ms))
+            .map_err(|e| EvalFault::CommFailure {
+                detail: format!("after the reboot: {e}"),
+            })
     }
 
     /// Advances the running job by one tick.

@@ -1,6 +1,6 @@
 //! The one control loop — on the daemon's own thread, or stepped tick by tick by the in-process
 //! simulated robot: fixed rate, one Sync Read + one Sync Write per tick
-//! ([`ControlTick::sense`] / [`ControlTick::write_goals`]), safety every tick, commands from a
+//! ([`Robot::sense`] / [`Robot::write_goals`]), safety every tick, commands from a
 //! bounded channel, a status snapshot and events for everyone else.
 //!
 //! Per tick:
@@ -59,11 +59,10 @@ use super::api::{
 
 use super::fault::Fault;
 use super::safety::{Finding, Safety};
-use super::startup;
 use super::timing::TimingStats;
-use crate::actuators::{ActuatorBoard, ChannelSet};
+use crate::actuators::ChannelSet;
 use crate::config::DaemonConfig;
-use crate::control::{ControlTick, Sensed};
+use crate::control::{Robot, Sensed};
 use crate::gait::{Complexity, Gait, JointTargets};
 use crate::robot::{Joint, JOINT_COUNT};
 use crate::supervisor::sample::BodyPose;
@@ -225,8 +224,7 @@ pub enum ResetFor {
 
 /// The running loop (see the [module docs](self)).
 pub struct ControlLoop<S: Transport, I: Transport> {
-    tick: ControlTick<S, I>,
-    board: ActuatorBoard,
+    robot: Robot<S, I>,
     clock: LoopClock,
     config: DaemonConfig,
     backend: &'static str,
@@ -279,8 +277,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
     /// A loop over brought-up devices, starting in the rest pose (torque on).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
-        tick: ControlTick<S, I>,
-        board: ActuatorBoard,
+        robot: Robot<S, I>,
         clock: LoopClock,
         config: DaemonConfig,
         backend: &'static str,
@@ -289,14 +286,13 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         commands: CommandReceiver,
         truth: Option<GroundTruth>,
     ) -> Self {
-        let ids = tick.servo_ids();
+        let ids = robot.servo_ids();
         let rest = rest_pose_rad();
         let period = config.control.period();
         let lp = Self {
             safety: Safety::new(config.limits.clone(), ids),
             stats: TimingStats::new(f64::from(config.control.loop_rate_hz)),
-            tick,
-            board,
+            robot,
             clock,
             config,
             backend,
@@ -381,7 +377,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
     fn start_pose(&self, gait: &Gait) -> [f64; JOINT_COUNT] {
         let mut targets = JointTargets::default();
         gait.targets(0.0, &mut targets);
-        let cal = self.tick.calibration();
+        let cal = self.robot.calibration();
         std::array::from_fn(|i| {
             let joint = Joint::ALL[i];
             match cal.rad_to_ticks(joint, targets.joints_rad[i]) {
@@ -414,7 +410,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
     }
 
     fn torque(&mut self, on: bool) {
-        if let Err(e) = startup::torque(&mut self.tick.bus, &self.ids, on) {
+        if let Err(e) = self.robot.torque(on) {
             tracing::warn!(error = %e, on, "torque write failed");
             if !on {
                 // Never report torque off without it: retry (by broadcast) every tick.
@@ -427,7 +423,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
 
     /// Broadcast Torque Enable 0: every servo (and the board's channel 0, which is safe).
     fn broadcast_torque_off(&mut self) -> bool {
-        match startup::broadcast_torque_off(&mut self.tick.bus) {
+        match self.robot.torque_off_everywhere() {
             Ok(()) => {
                 self.torque_off_pending = false;
                 true
@@ -447,7 +443,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         } else {
             s.walking_profile_velocity_rpm
         };
-        if let Err(e) = startup::set_profile_velocity(&mut self.tick.bus, &self.ids, rpm) {
+        if let Err(e) = self.robot.set_profile_velocity(rpm) {
             tracing::warn!(error = %e, "profile velocity write failed");
         }
     }
@@ -520,7 +516,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
     /// on only on paper). A trip is a communication fault — the walk ends, torque-on modes hold
     /// — and the watchdog is re-armed at once, holding where the servos stopped.
     fn check_bus_watchdog(&mut self, gap_s: f64) {
-        let tripped = match startup::tripped_bus_watchdogs(&mut self.tick.bus, &self.ids) {
+        let tripped = match self.robot.tripped_bus_watchdogs() {
             Ok(t) if t.is_empty() => return,
             Ok(t) => t,
             Err(e) => {
@@ -529,7 +525,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             }
         };
         let ms = self.config.servo_settings.bus_watchdog_ms;
-        let rearmed = startup::rearm_bus_watchdog(&mut self.tick.bus, &self.ids, ms);
+        let rearmed = self.robot.rearm_bus_watchdog(ms);
         let names: Vec<String> = tripped
             .iter()
             .map(|id| match self.ids.iter().position(|x| x == id) {
@@ -616,7 +612,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             }
             _ => {
                 if self.mode.torque_on() {
-                    self.hold_rad = self.tick.last_goal_ticks_rad();
+                    self.hold_rad = self.robot.last_goal_rad();
                     self.set_mode(Mode::Holding, &detail);
                 } else {
                     self.reason = Some(detail);
@@ -712,7 +708,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         }
         // 4. Sense and check.
         let t_s = time.t_s;
-        self.tick.sense(t_s, &mut self.sensed);
+        self.robot.sense(t_s, &mut self.sensed);
         if self.sensed.imu_samples > 0 {
             self.imu_samples += self.sensed.imu_samples as u64;
             self.last_imu_t_s = t_s;
@@ -723,7 +719,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         let board_every = if self.lengths_moving { 10 } else { 50 };
         let phase = self.tick_no.wrapping_sub(self.phase_tick);
         if phase.is_multiple_of(board_every) {
-            match self.board.read_status(&mut self.tick.bus) {
+            match self.robot.read_board_status() {
                 Ok(status) => {
                     self.safety.check_board(&status, &mut findings);
                     self.board_read_error = None;
@@ -778,7 +774,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         self.run_job();
         // 5. Goals.
         let goals = self.goals();
-        if let Err(e) = self.tick.write_goals(&goals) {
+        if let Err(e) = self.robot.write_goals(&goals) {
             tracing::warn!(error = %e, "goal write failed");
         }
         // 6. Bookkeeping.
@@ -796,7 +792,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         let period = self.period;
         let present = self.sensed.record.joint_position_rad;
         let answered: [bool; JOINT_COUNT] = std::array::from_fn(|i| self.sensed.servos[i].answered);
-        let last = self.tick.last_goal_ticks_rad();
+        let last = self.robot.last_goal_rad();
         let mut walk_done = false;
         let mut profile_failed = None;
         let goals = match &mut self.mode {
@@ -818,11 +814,10 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                             let s = &self.config.servo_settings;
                             // With the slow-move profile still set the gait would be smoothed
                             // out of shape: not a walk worth scoring.
-                            if let Err(e) = startup::set_profile_velocity(
-                                &mut self.tick.bus,
-                                &self.ids,
-                                s.walking_profile_velocity_rpm,
-                            ) {
+                            if let Err(e) = self
+                                .robot
+                                .set_profile_velocity(s.walking_profile_velocity_rpm)
+                            {
                                 profile_failed = Some(e.to_string());
                             }
                         }
@@ -956,15 +951,50 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
     }
 
     /// The tick's devices (to read what they last saw and wrote).
-    pub fn control_tick(&self) -> &ControlTick<S, I> {
-        &self.tick
+    pub fn robot(&self) -> &Robot<S, I> {
+        &self.robot
     }
 
-    /// Runs until [`Command::Shutdown`] (or every command sender is gone): then the rest pose
-    /// (slowly, at most 3 s), torque off, and the bus watchdog disarmed.
+    /// What the last tick sensed.
+    pub fn sensed(&self) -> &Sensed {
+        &self.sensed
+    }
+
+    /// The devices, for a driver that acts on them between ticks (the self-test silencing a
+    /// servo on purpose).
+    pub fn robot_mut(&mut self) -> &mut Robot<S, I> {
+        &mut self.robot
+    }
+
+    /// The configuration it runs with.
+    pub fn config(&self) -> &DaemonConfig {
+        &self.config
+    }
+
+    /// The safety limits in force.
+    pub fn safety_limits(&self) -> &crate::config::SafetyLimits {
+        &self.config.limits
+    }
+
+    /// Replaces the safety limits from the next tick on (the self-test lowering the temperature
+    /// limit below the present temperature, then restoring it). Active faults stay active until
+    /// their condition clears under the new limits.
+    pub fn set_safety_limits(&mut self, limits: crate::config::SafetyLimits) {
+        self.safety.set_limits(limits.clone());
+        self.config.limits = limits;
+    }
+
+    /// Runs until [`Command::Shutdown`] (or every command sender is gone): then
+    /// [`shut_down`](Self::shut_down).
     pub fn run(mut self) {
         self.publish();
         while self.step() {}
+        self.shut_down();
+    }
+
+    /// The end of the loop: the rest pose (slowly, at most 3 s), torque off, and the bus
+    /// watchdog disarmed.
+    pub fn shut_down(&mut self) {
         self.end_job(Err(EvalFault::Interrupted));
         if self
             .end_walk_with("shutdown", Some(EvalFault::Interrupted))
@@ -986,8 +1016,8 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                     self.check_estop();
                     break;
                 }
-                self.tick.sense(self.now_s, &mut self.sensed);
-                let _ = self.tick.write_goals(&rest);
+                self.robot.sense(self.now_s, &mut self.sensed);
+                let _ = self.robot.write_goals(&rest);
                 let near = self
                     .sensed
                     .record
@@ -1003,7 +1033,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         }
         self.torque(false);
         tracing::info!("shutdown: torque off");
-        let _ = startup::arm_bus_watchdog(&mut self.tick.bus, &self.ids, 0);
+        let _ = self.robot.arm_bus_watchdog(0);
         self.shared.running.store(false, Ordering::SeqCst);
         tracing::info!("control loop stopped");
     }
@@ -1015,16 +1045,7 @@ impl<S: Transport, I: Transport> Drop for ControlLoop<S, I> {
     fn drop(&mut self) {
         if self.shared.running.swap(false, Ordering::SeqCst) {
             tracing::error!("control loop ended abnormally: torque off by broadcast");
-            let _ = startup::broadcast_torque_off(&mut self.tick.bus);
+            let _ = self.robot.torque_off_everywhere();
         }
-    }
-}
-
-impl<S: Transport, I: Transport> ControlTick<S, I> {
-    /// The goals of the last Sync Write as angles, rad.
-    pub fn last_goal_ticks_rad(&self) -> [f64; JOINT_COUNT] {
-        let ticks = self.last_goal_ticks();
-        let cal = self.calibration();
-        std::array::from_fn(|i| cal.ticks_to_rad(Joint::ALL[i], ticks[i]))
     }
 }
