@@ -1,12 +1,23 @@
-//! `dyret sim bench --json`: the fields parse and the default gait moves the robot forward.
-//! Performance is reported by the bench, never asserted here.
+//! `dyret sim bench --json` and `dyret sim fidelity --json`: the fields parse and the default
+//! gait moves the robot forward. Performance and fidelity are reported by the tools, never
+//! asserted here.
 
 use std::process::Command;
 
 #[test]
 fn sim_bench_json_reports_the_fields_and_the_robot_walks_forward() {
     let out = Command::new(env!("CARGO_BIN_EXE_dyret"))
-        .args(["sim", "bench", "--seconds", "1", "--worlds", "2", "--json"])
+        .args([
+            "sim",
+            "bench",
+            "--seconds",
+            "1",
+            "--worlds",
+            "2",
+            "--main-job-evaluations",
+            "1",
+            "--json",
+        ])
         .output()
         .expect("run dyret sim bench");
     assert!(
@@ -26,6 +37,7 @@ fn sim_bench_json_reports_the_fields_and_the_robot_walks_forward() {
         "real_time_factor_all_threads",
         "us_per_step",
         "us_per_tick",
+        "evaluations_per_core_second",
     ] {
         let x = v[field].as_f64().unwrap_or_else(|| panic!("{field}: {v}"));
         assert!(x.is_finite() && x > 0.0, "{field} = {x}");
@@ -48,4 +60,55 @@ fn sim_pty_still_needs_pty_or_bench() {
         .output()
         .expect("run dyret sim");
     assert!(!out.status.success());
+}
+
+#[test]
+fn sim_fidelity_json_compares_each_step_with_the_reference() {
+    let out = Command::new(env!("CARGO_BIN_EXE_dyret"))
+        .args([
+            "sim",
+            "fidelity",
+            "--gaits",
+            "2",
+            "--seconds",
+            "1",
+            "--reference-dt-ms",
+            "1",
+            "--dt-ms",
+            "1,2.5",
+            "--json",
+        ])
+        .output()
+        .expect("run dyret sim fidelity");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let reference: Vec<f64> = v["reference_distances_m"]
+        .as_array()
+        .expect("reference distances")
+        .iter()
+        .filter_map(serde_json::Value::as_f64)
+        .collect();
+    assert_eq!(reference.len(), 2);
+    let steps = v["steps"].as_array().expect("steps");
+    assert_eq!(steps.len(), 2);
+    // The reference's own step reproduces it exactly (the world is deterministic).
+    let same: Vec<f64> = steps[0]["distances_m"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(serde_json::Value::as_f64)
+        .collect();
+    assert_eq!(same, reference);
+    assert_eq!(steps[0]["max_error_pct"].as_f64(), Some(0.0), "{v}");
+    assert_eq!(steps[1]["dt_ms"].as_f64(), Some(2.5));
+    assert!(steps[1]["stiffest_p_settles"].is_boolean());
+    let bad = Command::new(env!("CARGO_BIN_EXE_dyret"))
+        .args(["sim", "fidelity", "--gaits", "0"])
+        .output()
+        .expect("runs");
+    assert!(!bad.status.success());
 }

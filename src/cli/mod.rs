@@ -19,6 +19,8 @@ pub mod selftest;
 pub mod sim;
 #[cfg(feature = "sim")]
 pub mod sim_bench;
+#[cfg(feature = "sim")]
+pub mod sim_fidelity;
 pub mod values;
 
 /// Runs `dyret evolve`: in this process on the simulated robot with `--sim`, else through the

@@ -45,7 +45,7 @@ and, unless a host answers WakeUpAck, streams MTData2 at 100 Hz.";
 #[derive(clap::Args, Debug)]
 #[command(args_conflicts_with_subcommands = true)]
 pub struct SimArgs {
-    /// `bench`: measure the whole simulated stack instead of serving it.
+    /// `bench` / `fidelity`: measure the whole simulated stack instead of serving it.
     #[command(subcommand)]
     pub command: Option<SimCommand>,
     /// Expose the servo bus and the IMU on pseudo-terminals.
@@ -64,6 +64,10 @@ pub enum SimCommand {
     /// at 100 Hz as fast as possible; print the real-time factor, µs per physics step and µs
     /// per control tick, for one world on one thread and for N worlds on N threads.
     Bench(super::sim_bench::BenchArgs),
+    /// Walk the default gait and seeded random genotypes at several physics steps and at a fine
+    /// reference step; print per step the distance errors, rank correlation, new falls, and
+    /// whether the stiffest gains settle.
+    Fidelity(super::sim_fidelity::FidelityArgs),
 }
 
 /// Polling period while bytes are flowing; bounds the bridge's added latency.
@@ -75,8 +79,10 @@ const ACTIVE_FOR: Duration = Duration::from_millis(100);
 
 /// Runs the command until the process is killed.
 pub fn run(args: &SimArgs) -> anyhow::Result<()> {
-    if let Some(SimCommand::Bench(bench)) = &args.command {
-        return super::sim_bench::run(bench);
+    match &args.command {
+        Some(SimCommand::Bench(bench)) => return super::sim_bench::run(bench),
+        Some(SimCommand::Fidelity(f)) => return super::sim_fidelity::run(f),
+        None => {}
     }
     if !args.pty {
         anyhow::bail!("expected `dyret sim --pty [--physics]` or `dyret sim bench`");

@@ -38,6 +38,12 @@ pub struct BenchArgs {
     /// How the legs' joints are simulated (the world's default: multibody).
     #[arg(long, value_enum)]
     pub joint_model: Option<JointModelArg>,
+    /// Evaluations of the main job timed for `evaluations_per_core_second` (0: skip).
+    #[arg(long, default_value_t = MAIN_JOB_EVALUATIONS)]
+    pub main_job_evaluations: usize,
+    /// rapier's semi-implicit Coriolis term instead of the default explicit one.
+    #[arg(long)]
+    pub implicit_coriolis: bool,
     /// Print one JSON line instead of the text report.
     #[arg(long)]
     pub json: bool,
@@ -66,6 +72,8 @@ impl From<JointModelArg> for JointModel {
 
 /// The paper's default gait: every gene in the middle of its range, at complexity 0.
 const GENOTYPE: [f64; 16] = [0.5; 16];
+/// Evaluations timed for `evaluations_per_core_second`.
+const MAIN_JOB_EVALUATIONS: usize = 8;
 /// The control rate of the bench (100 Hz).
 const PERIOD: Duration = Duration::from_millis(10);
 
@@ -78,22 +86,41 @@ fn thread_cpu() -> Option<Duration> {
 
 /// One world's walk.
 #[derive(Debug, Clone, Copy)]
-struct Walk {
-    wall: Duration,
-    cpu: Option<Duration>,
+pub struct Walk {
+    /// Wall time of the evaluation.
+    pub wall: Duration,
+    /// This thread's CPU time of the evaluation, where the system tells it.
+    pub cpu: Option<Duration>,
     /// Control ticks of the evaluation (the canonical reset's settling and the walk).
-    ticks: u64,
+    pub ticks: u64,
     /// Simulated time of those ticks, s.
-    simulated_s: f64,
-    steps: u64,
+    pub simulated_s: f64,
+    /// Physics steps of that time.
+    pub steps: u64,
     /// Ground-truth forward displacement of the trunk (along its heading at the walk's start), m.
-    forward_m: f64,
-    lateral_m: f64,
-    fallen: bool,
+    pub forward_m: f64,
+    /// Ground-truth sideways displacement, m.
+    pub lateral_m: f64,
+    /// The robot fell.
+    pub fallen: bool,
 }
 
 fn walk(world: &WorldConfig, seconds: f64) -> anyhow::Result<Walk> {
-    let mut config = SimEvaluatorConfig::new(0.0, false);
+    walk_gait(world, seconds, &GENOTYPE, 0.0)
+}
+
+/// One evaluation of `genotype` at `complexity` on a world of `world`: `seconds` of walking
+/// (no stop at a distance) through the whole stack, timed (bring-up and preparation excluded).
+///
+/// # Errors
+/// Bring-up, preparation, or a fault other than a fall.
+pub fn walk_gait(
+    world: &WorldConfig,
+    seconds: f64,
+    genotype: &[f64],
+    complexity: f64,
+) -> anyhow::Result<Walk> {
+    let mut config = SimEvaluatorConfig::new(complexity, false);
     config.world = world.clone();
     config.robot.control.loop_rate_hz = (1.0 / PERIOD.as_secs_f64()).round() as u32;
     let mut sim = SimEvaluator::new(config).context("bringing up the simulated robot")?;
@@ -101,12 +128,12 @@ fn walk(world: &WorldConfig, seconds: f64) -> anyhow::Result<Walk> {
         distance_m: f64::INFINITY,
         timeout_s: seconds,
     };
-    sim.prepare(&GENOTYPE, &spec)
+    sim.prepare(genotype, &spec)
         .map_err(|e| anyhow::anyhow!("preparing the evaluation: {e:?}"))?;
     let ticks0 = sim.control().tick_no();
     let cpu0 = thread_cpu();
     let t0 = Instant::now();
-    let outcome = sim.evaluate(&GENOTYPE, &spec);
+    let outcome = sim.evaluate(genotype, &spec);
     let wall = t0.elapsed();
     let cpu = match (cpu0, thread_cpu()) {
         (Some(a), Some(b)) => Some(b.saturating_sub(a)),
@@ -138,6 +165,34 @@ fn walk(world: &WorldConfig, seconds: f64) -> anyhow::Result<Walk> {
     })
 }
 
+/// Evaluations of the README's main job (complexity 0.2, seeded random genotypes, "1 m or
+/// 10 s") per second of this thread's CPU (wall time where the system does not tell), each
+/// with its preparation, as the experiment runs them on one robot.
+fn main_job_evaluations_per_core_second(world: &WorldConfig, n: usize) -> anyhow::Result<f64> {
+    use rand::{RngExt, SeedableRng};
+    let mut config = SimEvaluatorConfig::new(0.2, false);
+    config.world = world.clone();
+    let mut sim = SimEvaluator::new(config).context("bringing up the simulated robot")?;
+    let spec = EvalSpec::default();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let cpu0 = thread_cpu();
+    let t0 = Instant::now();
+    for _ in 0..n {
+        let genotype: Vec<f64> = (0..16).map(|_| rng.random::<f64>()).collect();
+        sim.prepare(&genotype, &spec)
+            .map_err(|e| anyhow::anyhow!("preparing an evaluation: {e:?}"))?;
+        match sim.evaluate(&genotype, &spec) {
+            Ok(_) | Err(EvalFault::Fell) => {}
+            Err(e) => anyhow::bail!("an evaluation: {e:?}"),
+        }
+    }
+    let took = match (cpu0, thread_cpu()) {
+        (Some(a), Some(b)) => b.saturating_sub(a),
+        _ => t0.elapsed(),
+    };
+    Ok(n as f64 / took.as_secs_f64())
+}
+
 fn us_per(d: Duration, n: u64) -> f64 {
     d.as_secs_f64() * 1e6 / n.max(1) as f64
 }
@@ -154,6 +209,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     if let Some(m) = args.joint_model {
         world.joint_model = m.into();
     }
+    world.explicit_coriolis = !args.implicit_coriolis;
     // Refuse a bad step before timing anything.
     PhysicsPlant::dyret(world.clone()).context("the physics world")?;
     let worlds = args
@@ -164,6 +220,10 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
 
     // One world on this thread (after the others' bring-up noise is gone: it runs first).
     let one = walk(&world, seconds)?;
+    let evals_per_core_s = match args.main_job_evaluations {
+        0 => None,
+        n => Some(main_job_evaluations_per_core_second(&world, n)?),
+    };
 
     // N worlds on N threads at once.
     let t0 = Instant::now();
@@ -204,6 +264,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             "dt_ms": dt_ms,
             "control_hz": 1.0 / PERIOD.as_secs_f64(),
             "joint_model": format!("{:?}", world.joint_model).to_lowercase(),
+            "explicit_coriolis": world.explicit_coriolis,
             "time_base": if one.cpu.is_some() { "thread_cpu" } else { "wall" },
             "real_time_factor": rtf,
             "us_per_step": us_per(one_time, one.steps),
@@ -221,6 +282,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             "lateral_m": one.lateral_m,
             "fallen": one.fallen,
             "distance_m_all_threads": all.iter().map(|w| w.forward_m).collect::<Vec<_>>(),
+            "evaluations_per_core_second": evals_per_core_s,
         });
         writeln!(out, "{line}")?;
         return Ok(());
@@ -256,6 +318,12 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         one.lateral_m,
         if one.fallen { ", FELL" } else { "" }
     )?;
+    if let Some(e) = evals_per_core_s {
+        writeln!(
+            out,
+            "the main job's evaluations (complexity 0.2, 1 m or 10 s, with preparation): {e:.2} per core-second"
+        )?;
+    }
     writeln!(
         out,
         "{worlds} worlds, {worlds} threads, wall time: real-time factor {rtf_all:.1}x in all ({:.1}x per world)",

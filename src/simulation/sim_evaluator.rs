@@ -175,6 +175,11 @@ impl SimEvaluator {
         self.evaluator.driver_mut().control_mut()
     }
 
+    /// The loop's driver, to hand it commands and step it (tools that move the robot).
+    pub fn driver_mut(&mut self) -> &mut crate::daemon::evaluator::SteppedLoop<SimPort, SimPort> {
+        self.evaluator.driver_mut()
+    }
+
     /// Starts the evaluation of `genotype` (after [`Evaluator::prepare`]) without running it:
     /// each [`step`](Self::step) runs one tick of it, and its samples or fault arrive on the
     /// returned channel — for tests that look at every tick. [`Evaluator::evaluate`] is this and

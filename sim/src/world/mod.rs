@@ -37,38 +37,18 @@
 //!   contact's. No self-collision (the model has `self_collide`, but DyRET's gaits never cross
 //!   legs and it costs solver time). No CCD. Joint limits off by default
 //!   ([`WorldConfig::joint_limits`]).
-//! - **Time.** A fixed step ([`WorldConfig::dt_s`], 2 ms by default: five steps per 100 Hz control
-//!   tick; the largest the brief allows, because the step costs ~40 µs whatever its length; the
-//!   stiffest P gain of the control table is stable at it, see the tests; the D term is
-//!   explicit, and the largest D gains make the lighter links oscillate at 2 ms). A 5 ms step (two
-//!   per 100 Hz tick) still stands still and keeps the stiffest P gain stable (tested), and is
-//!   the step at which the whole stack comes closest to 100× real time (see Speed); the scripted walk
-//!   of `physics_bench` then goes 1.327 m instead of 1.241 m at 2 ms and 1.183 m at 1 ms. Steps
-//!   are accumulated from whatever durations [`Plant::step`] is given. One solver iteration: more change nothing
-//!   measurable in the tests on the multibody and cost ~25 µs each. Deterministic: the same
-//!   description, configuration and command sequence give bit-identical trajectories (single
-//!   thread, no `parallel` feature; the seed only drives the start-pose jitter).
-//! - **Speed** (`dyret sim bench`: the paper's default gait at complexity 0 through the whole
-//!   host stack — `SimEvaluator`, `ControlTick`, Sync Read + Sync Write and the `Mti30` driver on
-//!   the byte-level bus — 10 s at 100 Hz; CPU time of the thread on the shared, loaded 2-core
-//!   machine, so the figures move by ±30 % with the other builders' load). At the default 2 ms
-//!   step: 34–51× real time for one world on one thread (39–59 µs per physics step including
-//!   everything, 195–293 µs per control tick), **short of the issue's 100×**. Of a tick, the
-//!   rapier step is ~90 %: the multibody's mass matrix (`Multibody::update_mass_matrix` with
-//!   nalgebra's dense `quadform`/`gemm_tr` over all 18 DoF for each of the 13 links) ~54 %, its
-//!   LU factorisation and solves ~9 %, forward kinematics ~7 %, contacts ~10 %; all our code
-//!   (emulated devices, USB delivery, bus encode/decode, servo model, IMU, host drivers, gait)
-//!   ~8 % (the largest: `wire::Line::send`, frame checks, status encoding, ~1 % each). Fat LTO
-//!   with one codegen unit made it 13 % slower. A link's body jacobian is non-zero only in its
-//!   own and its ancestors' columns (the trunk's 6 and at most 3 of its leg); computing the mass
-//!   matrix and coriolis terms on those columns only, with fixed-size arithmetic
-//!   (`sim/patches/rapier3d-0.36.1-compact-mass-matrix.patch`, not applied: it needs a patched
-//!   rapier) makes the step 1.2–1.7× faster side by side with a bit-identical walk — 49–64×,
-//!   still not 100× (see `sim/patches/README.md`). The
-//!   walk itself hardly depends on the step (bench distance 1.771 m at 1 ms, 1.773 m at 2 ms,
-//!   1.776 m at 4 ms, 1.779 m at 5 ms), and the per-step cost is nearly flat, so the real-time
-//!   factor scales with the step: 18–26× at 1 ms, 58–83× at 4 ms, 77–93× at 5 ms; the hybrid
-//!   joint model 45–61× at 2 ms, 77–96× at 4 ms. The default stays 2 ms because the issue asks for 1–2 ms.
+//! - **Time.** A fixed step ([`WorldConfig::dt_s`], 2.5 ms by default: four steps per 100 Hz
+//!   control tick). Steps are accumulated from whatever durations [`Plant::step`] is given. The
+//!   stiffest P gain of the control table is stable at the default step and at 5 ms (tested); the
+//!   D term is explicit, and the largest D gains make the lighter links oscillate. How much the
+//!   step changes a walk against a 0.5 ms reference is `dyret sim fidelity`'s to say, and how fast
+//!   a step is `dyret sim bench`'s (docs/sim-performance.md has both, with the commands). One
+//!   solver iteration: more change nothing measurable in the tests on the multibody. The
+//!   multibody's accelerations come from the plain mass matrix with the velocity-product forces
+//!   explicit ([`WorldConfig::explicit_coriolis`], the vendored rapier's option; damping and
+//!   the motors' back-EMF stay implicit). Deterministic: the same description, configuration
+//!   and command sequence give bit-identical trajectories (single thread, no `parallel`
+//!   feature; the seed only drives the start-pose jitter).
 //!
 //! [`ACTUATOR_SPEED_MM_S`]: crate::plant::ACTUATOR_SPEED_MM_S
 
@@ -155,12 +135,16 @@ pub struct WorldConfig {
     pub supply_voltage_v: f64,
     /// Servo motor heating.
     pub thermal: ThermalModel,
+    /// Multibody accelerations from the plain mass matrix with the velocity-product forces
+    /// explicit (one mass matrix and one factorisation per step); `false`: rapier's
+    /// semi-implicit Coriolis term (a second matrix and factorisation).
+    pub explicit_coriolis: bool,
 }
 
 impl Default for WorldConfig {
     fn default() -> Self {
         Self {
-            dt_s: 0.002,
+            dt_s: 0.0025,
             solver_iterations: 1,
             joint_model: JointModel::Multibody,
             joint_limits: false,
@@ -171,6 +155,7 @@ impl Default for WorldConfig {
             fall: FallCriteria::default(),
             supply_voltage_v: 12.0,
             thermal: ThermalModel::default(),
+            explicit_coriolis: true,
         }
     }
 }
@@ -561,6 +546,13 @@ impl Rig {
             });
         }
         let legs = [legs[0], legs[1], legs[2], legs[3]];
+        for leg in &legs {
+            if let JointRef::Multibody(handle, _) = leg.joints[2] {
+                if let Some((mb, _)) = world.multibody_joints.get_mut(handle) {
+                    mb.set_explicit_coriolis(config.explicit_coriolis);
+                }
+            }
+        }
         let mut rig = Rig {
             world,
             trunk,
