@@ -139,6 +139,9 @@ pub struct WorldConfig {
     /// explicit (one mass matrix and one factorisation per step); `false`: rapier's
     /// semi-implicit Coriolis term (a second matrix and factorisation).
     pub explicit_coriolis: bool,
+    /// Skip the multibody's start-of-step forward kinematics when nothing changed them since
+    /// the previous step's integration (a leg-length change or a reset does).
+    pub skip_unchanged_kinematics: bool,
 }
 
 impl Default for WorldConfig {
@@ -156,6 +159,7 @@ impl Default for WorldConfig {
             supply_voltage_v: 12.0,
             thermal: ThermalModel::default(),
             explicit_coriolis: true,
+            skip_unchanged_kinematics: true,
         }
     }
 }
@@ -550,6 +554,7 @@ impl Rig {
             if let JointRef::Multibody(handle, _) = leg.joints[2] {
                 if let Some((mb, _)) = world.multibody_joints.get_mut(handle) {
                     mb.set_explicit_coriolis(config.explicit_coriolis);
+                    mb.set_skip_unchanged_kinematics(config.skip_unchanged_kinematics);
                 }
             }
         }

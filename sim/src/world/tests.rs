@@ -417,3 +417,46 @@ fn a_5_ms_step_stands_still_and_the_stiffest_p_gain_is_stable() {
         assert!(s.velocity_rad_s.abs() < 0.05, "joint {j}: {s:?}");
     }
 }
+
+/// Skipping the unchanged start-of-step kinematics is exact, also across what changes them: leg
+/// lengths moving (knee anchors, link masses, the foot collider) and a reset to another pose.
+#[test]
+fn skipping_unchanged_kinematics_changes_nothing_across_leg_length_changes_and_resets() {
+    let run = |skip: bool| {
+        let mut p = PhysicsPlant::dyret(WorldConfig {
+            skip_unchanged_kinematics: skip,
+            ..WorldConfig::default()
+        })
+        .unwrap();
+        let pose = p.description().default_pose_rad;
+        let mut trace = Vec::new();
+        for k in 0..300u32 {
+            let t = f64::from(k) * 0.01;
+            let mut q = pose;
+            for (j, x) in q.iter_mut().enumerate() {
+                *x += 0.15 * (2.0 * std::f64::consts::PI * t + j as f64).sin();
+            }
+            hold(&mut p, &q);
+            if k == 50 {
+                for c in 0..ACTUATORS {
+                    p.command_actuator(c, Some(6.0));
+                }
+            }
+            if k == 200 {
+                p.reset_to(&StartPose {
+                    joints_rad: pose,
+                    tilt_rad: [0.0; 2],
+                });
+            }
+            p.step(Duration::from_millis(10));
+            let g = p.ground_truth();
+            trace.push((g.position_m, g.orientation, p.joint_state(4).position_rad));
+        }
+        trace
+    };
+    let (with, without) = (run(true), run(false));
+    assert_eq!(with.len(), without.len());
+    for (k, (a, b)) in with.iter().zip(&without).enumerate() {
+        assert_eq!(a, b, "tick {k}");
+    }
+}
