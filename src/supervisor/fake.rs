@@ -8,7 +8,7 @@ use std::time::Duration;
 use super::config::EvalSpec;
 use super::fault::EvalFault;
 use super::journal::SampleRecord;
-use super::run::{EvaluationOutcome, Evaluator};
+use super::roles::{EvaluationOutcome, Evaluator};
 
 /// Sample period of the fake control loop (100 Hz, as the real one).
 pub const SAMPLE_PERIOD_S: f64 = 0.01;

@@ -20,18 +20,25 @@ pub mod config;
 pub mod fake;
 pub mod fault;
 pub mod journal;
+mod listing;
 pub mod lock;
+mod roles;
 pub mod run;
 pub mod sample;
+mod state;
+mod status;
 
 pub use config::{EvalSpec, ExperimentConfig, FallPolicy, PositionSource, RetryPolicy};
 pub use fault::EvalFault;
 pub use journal::{Durability, Entry, EvaluationRecord, SampleRecord, Summary, SummaryMember};
-pub use run::{
-    evaluation_order, list_experiments, show_experiment, AutomaticOperator, Context,
-    EvaluationOutcome, Evaluator, ExperimentListing, ExperimentView, MotionCapture, Observer,
-    Operator, OperatorAction, RunEnd, Status, Supervisor, SupervisorError, Verdict,
+pub use listing::{list_experiments, show_experiment, ExperimentListing};
+pub use roles::{
+    AutomaticOperator, Context, EvaluationOutcome, Evaluator, MotionCapture, Operator,
+    OperatorAction, Verdict,
 };
+pub use run::{ExperimentView, Observer, Supervisor};
+pub use state::evaluation_order;
+pub use status::{RunEnd, Status, SupervisorError};
 
 #[cfg(test)]
 mod tests;

@@ -1,0 +1,173 @@
+//! Who the supervisor works with: the [`Evaluator`] that runs evaluations on the robot (or the
+//! simulator), the [`Operator`] at the prompts, an optional [`MotionCapture`], and what they are
+//! told and answer.
+
+use serde::{Deserialize, Serialize};
+
+use super::config::EvalSpec;
+use super::fault::EvalFault;
+use super::journal::{EvaluationRecord, SampleRecord};
+
+/// What the operator (or the retry policy) decides at a prompt.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OperatorAction {
+    /// Go on: at a reset prompt, the robot is reset, evaluate; after an evaluation, keep its
+    /// result; after a fault, try again.
+    Continue,
+    /// Do it again: at a reset prompt, prepare again (leg lengths, start pose); after an
+    /// evaluation or a fault, drop the result and evaluate the same individual again.
+    Retry,
+    /// Give this individual back to the engine, which re-issues the same genotype under a new
+    /// id; any result of it is dropped. Nothing is lost: it is evaluated again.
+    Discard,
+    /// Let the servos cool down (torque off until temperatures are safe), then prompt again.
+    CoolDown,
+    /// Reboot the servos, then prompt again.
+    RestartServos,
+    /// Home the linear actuators again, then prompt again.
+    RehomeActuators,
+    /// Pause until the operator resumes.
+    Pause,
+    /// End a pause (elsewhere the same as `Continue`).
+    Resume,
+    /// Stop the run now, cleanly; [`Supervisor::resume`] continues where it stopped.
+    Abort,
+}
+
+impl OperatorAction {
+    pub(super) fn is_maintenance(self) -> bool {
+        matches!(
+            self,
+            OperatorAction::CoolDown
+                | OperatorAction::RestartServos
+                | OperatorAction::RehomeActuators
+        )
+    }
+}
+
+/// What an evaluation returns: the samples the control loop recorded and what the gait was.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvaluationOutcome {
+    /// The samples, in time order.
+    pub samples: Vec<SampleRecord>,
+    /// Whether the robot fell.
+    pub fell: bool,
+    /// The gait parameters the genotype mapped to (journaled as given).
+    pub phenotype: serde_json::Value,
+}
+
+/// The robot (real or simulated) as the supervisor drives it.
+pub trait Evaluator {
+    /// The individuals about to be evaluated, in the order the supervisor will take them: called
+    /// once a generation's queue is formed (after its `generation_asked` line, and again with
+    /// what is left of it when a run resumes). A hint only — the supervisor still calls
+    /// [`Evaluator::prepare`] and [`Evaluator::evaluate`] for each, in order, and journals each
+    /// as before. An evaluator whose results depend on the genotype alone may compute them ahead
+    /// (in parallel) here; the default does nothing.
+    fn upcoming(&mut self, _genotypes: &[Vec<f64>], _spec: &EvalSpec) {}
+    /// Sets the leg lengths for `genotype` and moves to the start pose.
+    fn prepare(&mut self, genotype: &[f64], spec: &EvalSpec) -> Result<(), EvalFault>;
+    /// Walks the gait until the distance or the timeout of `spec`, recording samples.
+    fn evaluate(
+        &mut self,
+        genotype: &[f64],
+        spec: &EvalSpec,
+    ) -> Result<EvaluationOutcome, EvalFault>;
+    /// Torque off and wait until every temperature is safe again.
+    fn cool_down(&mut self) -> Result<(), EvalFault> {
+        Ok(())
+    }
+    /// Reboots the servos and restores their settings.
+    fn restart_servos(&mut self) -> Result<(), EvalFault> {
+        Ok(())
+    }
+    /// Homes the linear actuators (retract to the limit switches).
+    fn rehome_actuators(&mut self) -> Result<(), EvalFault> {
+        Ok(())
+    }
+}
+
+/// A motion capture system measuring the forward displacement of an evaluation.
+pub trait MotionCapture {
+    /// Marks the start position (called just before the evaluation).
+    fn start(&mut self) -> Result<(), EvalFault>;
+    /// Forward displacement since [`MotionCapture::start`], in metres.
+    fn forward_displacement_m(&mut self) -> Result<f64, EvalFault>;
+}
+
+/// What a prompt is about.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Context {
+    /// The experiment id.
+    pub experiment: String,
+    /// The generation being evaluated.
+    pub generation: u64,
+    /// The candidate id.
+    pub id: u64,
+    /// Its genes.
+    pub genotype: Vec<f64>,
+    /// Total leg extension it asks for (with morphology).
+    pub leg_extension_mm: Option<f64>,
+    /// Kept evaluations so far.
+    pub evaluations: u64,
+    /// The budget.
+    pub budget: u64,
+    /// Consecutive faults of this individual.
+    pub faults_in_a_row: u32,
+}
+
+/// The result an operator judges after an evaluation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Verdict<'a> {
+    /// The evaluation ran and was scored.
+    Evaluated(&'a EvaluationRecord),
+    /// It faulted and the retry policy is exhausted.
+    Fault(&'a EvalFault),
+}
+
+/// The person at the robot (or a script, or the automatic operator of the simulator).
+pub trait Operator {
+    /// The robot is at the start pose for `ctx`: reset it and confirm (`Continue`), or act.
+    fn await_reset(&mut self, ctx: &Context) -> OperatorAction;
+    /// An evaluation ended: keep it (`Continue`), or act.
+    fn after_evaluation(&mut self, ctx: &Context, verdict: Verdict<'_>) -> OperatorAction;
+    /// The run is paused: return `Resume` to go on (or `Abort`, or a maintenance action).
+    fn paused(&mut self, _ctx: &Context) -> OperatorAction {
+        OperatorAction::Resume
+    }
+    /// With [`PositionSource::Operator`]: the forward distance walked, in metres, measured at
+    /// the reset; `None` if it could not be measured.
+    fn distance_walked_m(&mut self, _ctx: &Context) -> Option<f64> {
+        None
+    }
+}
+
+/// The operator of simulated runs: confirms every reset, keeps every result, and answers a
+/// fault the policy could not fix with `on_fault` (default `Abort`: a deterministic fault would
+/// otherwise loop forever; the experiment stays resumable).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AutomaticOperator {
+    /// The answer to a fault the retry policy gave up on.
+    pub on_fault: OperatorAction,
+}
+
+impl Default for AutomaticOperator {
+    fn default() -> Self {
+        Self {
+            on_fault: OperatorAction::Abort,
+        }
+    }
+}
+
+impl Operator for AutomaticOperator {
+    fn await_reset(&mut self, _ctx: &Context) -> OperatorAction {
+        OperatorAction::Continue
+    }
+    fn after_evaluation(&mut self, _ctx: &Context, verdict: Verdict<'_>) -> OperatorAction {
+        match verdict {
+            Verdict::Evaluated(_) => OperatorAction::Continue,
+            Verdict::Fault(_) => self.on_fault,
+        }
+    }
+}
