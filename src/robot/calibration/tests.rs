@@ -2,6 +2,7 @@
 
 use super::*;
 use proptest::prelude::*;
+use std::path::Path;
 
 const FILE: &str = "calibration/dyret.json";
 const REPO_FILE: &str = include_str!("../../../calibration/dyret.json");
