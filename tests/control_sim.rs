@@ -73,7 +73,8 @@ proptest! {
         for _ in 0..ticks {
             prop_assert!(sim.step());
             match done.try_recv() {
-                Err(TryRecvError::Empty) | Ok(Err(EvalFault::Fell)) => {}
+                Err(TryRecvError::Empty) => {}
+                Ok(Ok(end)) if end.fell => {}
                 other => return Err(TestCaseError::fail(format!("{other:?}"))),
             }
             let goals = written_goal_ticks(&sim);
@@ -163,13 +164,28 @@ fn a_pushed_over_robot_has_fallen() {
         )
         .unwrap();
     let ticks0 = sim.control().tick_no();
-    assert_eq!(
-        sim.evaluate(&genotype, &EvalSpec::default()),
-        Err(EvalFault::Fell)
-    );
+    let out = sim
+        .evaluate(&genotype, &EvalSpec::default())
+        .expect("a fall is an outcome, not a fault of the evaluation");
+    assert!(out.fell);
     // It stopped early, at the fall.
     let ticks = sim.control().tick_no() - ticks0;
     assert!(ticks < 500, "{ticks} ticks");
+    // The samples up to the fall are kept: they start at the walk's start and end tilted over.
+    let (first, last) = (out.samples.first().unwrap(), out.samples.last().unwrap());
+    assert!(first.time_s < 0.02, "{}", first.time_s);
+    assert!(last.time_s > 0.25 && last.time_s < 5.0, "{}", last.time_s);
+    // Tilt of the trunk by the ground truth the samples carry (w, x, y, z), rad.
+    let tilt = |r: &dyret::supervisor::SampleRecord| {
+        let [_, x, y, _] = r.body_pose.expect("ground truth").orientation;
+        (1.0 - 2.0 * (x * x + y * y)).clamp(-1.0, 1.0).acos()
+    };
+    assert!(
+        tilt(first) < 0.2 && tilt(last) > 0.5,
+        "{} → {}",
+        tilt(first),
+        tilt(last)
+    );
 }
 
 /// A fault injected at a simulated time lands on the same tick in every run: the same

@@ -347,7 +347,7 @@ impl<D: LoopDriver> LoopEvaluator<D> {
         &mut self,
         genotype: &[f64],
         spec: &EvalSpec,
-    ) -> Result<Receiver<Result<Vec<crate::supervisor::SampleRecord>, EvalFault>>, EvalFault> {
+    ) -> Result<Receiver<Result<super::control_loop::EvaluationEnd, EvalFault>>, EvalFault> {
         self.check_stopping()?;
         let gait = self.gait_of(genotype)?;
         let (done, rx) = sync_channel(1);
@@ -398,9 +398,9 @@ impl<D: LoopDriver> Evaluator for LoopEvaluator<D> {
         let timeout = Duration::try_from_secs_f64(spec.timeout_s * 4.0 + 60.0)
             .unwrap_or(Duration::from_secs(3600));
         match self.driver.wait(&rx, timeout) {
-            Ok(samples) => Ok(EvaluationOutcome {
-                samples,
-                fell: false,
+            Ok(end) => Ok(EvaluationOutcome {
+                samples: end.samples,
+                fell: end.fell,
                 phenotype,
             }),
             Err(_) if self.stopping.load(Ordering::SeqCst) => Err(EvalFault::Interrupted),

@@ -42,7 +42,7 @@ use crate::daemon::sim_platform::{
 use crate::daemon::startup::StartupError;
 use crate::gait::{Complexity, Gait, GaitError};
 use crate::robot::Calibration;
-use crate::supervisor::{EvalFault, EvalSpec, EvaluationOutcome, Evaluator, SampleRecord};
+use crate::supervisor::{EvalFault, EvalSpec, EvaluationOutcome, Evaluator};
 
 /// How the simulated evaluations run.
 #[derive(Debug, Clone)]
@@ -191,7 +191,8 @@ impl SimEvaluator {
         &mut self,
         genotype: &[f64],
         spec: &EvalSpec,
-    ) -> Result<Receiver<Result<Vec<SampleRecord>, EvalFault>>, EvalFault> {
+    ) -> Result<Receiver<Result<crate::daemon::control_loop::EvaluationEnd, EvalFault>>, EvalFault>
+    {
         self.evaluator.begin_evaluation(genotype, spec)
     }
 

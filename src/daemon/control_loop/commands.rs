@@ -50,8 +50,18 @@ pub fn send_command(commands: &CommandSender, command: Command) -> Result<u64, A
 /// Where a job's end is answered.
 pub type JobDone = SyncSender<Result<(), EvalFault>>;
 
-/// Where an evaluation's samples (or its fault) are answered.
-pub type EvaluationDone = SyncSender<Result<Vec<SampleRecord>, EvalFault>>;
+/// How an evaluation's walk ended: its samples, and whether it ended in a fall (which keeps the
+/// samples up to the fall: they show how it fell).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvaluationEnd {
+    /// The samples, in time order.
+    pub samples: Vec<SampleRecord>,
+    /// The robot fell (the walk ended at the fall).
+    pub fell: bool,
+}
+
+/// Where an evaluation's end (or its fault) is answered.
+pub type EvaluationDone = SyncSender<Result<EvaluationEnd, EvalFault>>;
 
 /// What the loop can be asked.
 #[derive(Debug, Clone)]
@@ -89,7 +99,8 @@ pub enum Command {
     },
     /// An experiment's evaluation, second half: reset the simulated world to the start pose
     /// (on the sim), settle, walk until the distance (if `stop_at_distance`) or the timeout of
-    /// `spec`. Answered on `done` with the samples or the fault.
+    /// `spec`. Answered on `done` with the samples (also after a fall, marked so) or the
+    /// fault.
     RunEvaluation {
         /// The gait.
         gait: Box<Gait>,

@@ -43,7 +43,7 @@ mod jobs;
 pub use clock::{LoopClock, SimSpeed, TickTime};
 pub use commands::{
     command_channel, send_command, Command, CommandReceiver, CommandSender, Envelope,
-    EvaluationDone, JobDone, Shared, ACK_TIMEOUT, COMMAND_QUEUE,
+    EvaluationDone, EvaluationEnd, JobDone, Shared, ACK_TIMEOUT, COMMAND_QUEUE,
 };
 
 use std::sync::atomic::Ordering;
@@ -489,7 +489,16 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         match eval {
             Some(e) => {
                 let _ = e.done.try_send(match fault {
-                    None => Ok(samples),
+                    None => Ok(EvaluationEnd {
+                        samples,
+                        fell: false,
+                    }),
+                    // A fall is an outcome of the walk (scored or retried by the experiment's
+                    // policy), and its samples show how it fell.
+                    Some(EvalFault::Fell) => Ok(EvaluationEnd {
+                        samples,
+                        fell: true,
+                    }),
                     Some(f) => Err(f),
                 });
                 Some(Vec::new())
