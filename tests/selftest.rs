@@ -16,6 +16,7 @@ fn selftest(config: DaemonConfig, silence: Option<u8>) -> SelfTestReport {
         config,
         Calibration::nominal(),
         &SelfTestOptions::default(),
+        dyret::daemon::run::Signals::default(),
         |robot| match silence {
             Some(id) => robot
                 .inject(Fault::Silence { id, silent: true })
@@ -136,4 +137,42 @@ fn the_command_line_prints_the_report_and_exits_by_its_verdict() {
         .expect("runs");
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--move-deg 40 is outside"));
+}
+
+#[test]
+fn a_stop_signal_e_stops_and_skips_every_moving_check() {
+    // What SIGINT/SIGTERM does in `dyret selftest`: both flags set.
+    let signals = dyret::daemon::run::Signals::default();
+    let (estop, terminate) = (signals.estop.clone(), signals.terminate.clone());
+    let mut robot = None;
+    let report = selftest_sim(
+        DaemonConfig::default(),
+        Calibration::nominal(),
+        &SelfTestOptions::default(),
+        signals,
+        |r| {
+            // Right after start-up, as if Ctrl-C came then.
+            estop.store(true, std::sync::atomic::Ordering::SeqCst);
+            terminate.store(true, std::sync::atomic::Ordering::SeqCst);
+            robot = Some(r.clone());
+            Ok(())
+        },
+    )
+    .expect("start-up");
+    for name in ["motion", "actuators", "bus watchdog", "e-stop"] {
+        let (o, detail) = outcome(&report, name);
+        assert_eq!(o, Outcome::Skipped, "{report}");
+        assert!(detail.contains("stopped"), "{detail}");
+    }
+    // Every servo's torque is off at the end.
+    let robot = robot.unwrap();
+    for id in 0..12u8 {
+        let torque = robot
+            .with_device::<dyret_sim::devices::EmulatedServo, _>(id, |s| {
+                s.memory()
+                    [usize::from(dyret_firmware_protocol::control_table::mx::TORQUE_ENABLE.address)]
+            })
+            .unwrap();
+        assert_eq!(torque, 0, "servo {id}");
+    }
 }

@@ -1,9 +1,12 @@
 //! `dyret selftest`: on the stand, each servo moved a little and back, the board homed, the IMU
 //! checked, and each safety rule that can be triggered safely triggered on the real devices and
 //! seen to act (see `dyret::daemon::selftest`). Exit status 0 only when every check passed.
+//! Ctrl-C (SIGINT) or SIGTERM is an e-stop — torque off at the next tick — and stops the
+//! self-test without moving again; SIGUSR1 e-stops as for the daemon.
 
 use std::path::PathBuf;
 
+use dyret::daemon::run::Signals;
 use dyret::daemon::selftest::{SelfTestOptions, SelfTestReport};
 
 /// Arguments of `dyret selftest`.
@@ -63,10 +66,18 @@ pub fn run(args: &SelftestArgs) -> anyhow::Result<()> {
         ..SelfTestOptions::default()
     };
     let (config, calibration) = super::daemon::load_config(args.config.as_deref(), args.sim)?;
+    // Ctrl-C (and SIGTERM) is an e-stop — torque off at the next tick — and stops the self-test;
+    // SIGUSR1 e-stops as for the daemon.
+    let signals = Signals::default();
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, signals.estop.clone())?;
+        signal_hook::flag::register(sig, signals.terminate.clone())?;
+    }
+    signal_hook::flag::register(signal_hook::consts::SIGUSR1, signals.estop.clone())?;
     let report = if args.sim {
-        on_sim(config, calibration, &options)?
+        on_sim(config, calibration, &options, signals)?
     } else {
-        dyret::daemon::selftest::selftest_hardware(config, calibration, &options)?
+        dyret::daemon::selftest::selftest_hardware(config, calibration, &options, signals)?
     };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
@@ -86,11 +97,13 @@ fn on_sim(
     config: dyret::config::DaemonConfig,
     calibration: dyret::robot::Calibration,
     options: &SelfTestOptions,
+    signals: Signals,
 ) -> anyhow::Result<SelfTestReport> {
     Ok(dyret::daemon::sim_platform::selftest_sim(
         config,
         calibration,
         options,
+        signals,
         |_| Ok(()),
     )?)
 }
@@ -100,6 +113,7 @@ fn on_sim(
     _: dyret::config::DaemonConfig,
     _: dyret::robot::Calibration,
     _: &SelfTestOptions,
+    _: Signals,
 ) -> anyhow::Result<SelfTestReport> {
     anyhow::bail!(super::NO_SIM)
 }

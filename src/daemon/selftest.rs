@@ -151,6 +151,22 @@ pub struct SelfTestRig<'a, S: Transport, I: Transport> {
     pub backend: &'static str,
 }
 
+impl<S: Transport, I: Transport> SelfTestRig<'_, S, I> {
+    /// Whether SIGINT/SIGTERM asked the self-test to stop (the loop has turned torque off).
+    fn stopped(&self) -> bool {
+        self.shared.terminate_signal.load(Ordering::SeqCst)
+    }
+
+    /// Hands the loop `command` — never once the self-test was stopped: a rest or hold would
+    /// clear the e-stop the stop caused.
+    fn command(&mut self, command: Command) -> Result<(), String> {
+        if self.stopped() {
+            return Err("stopped by SIGINT/SIGTERM".into());
+        }
+        self.driver.command(command).map_err(|e| e.to_string())
+    }
+}
+
 const fn passed(name: &'static str, detail: String) -> Check {
     Check {
         name,
@@ -195,11 +211,15 @@ pub fn run_selftest<S: Transport, I: Transport>(
     ];
     let mut go_on = safe;
     for (name, stage) in moving {
-        if !go_on {
+        if !go_on || rig.stopped() {
             checks.push(Check {
                 name,
                 outcome: Outcome::Skipped,
-                detail: "not run: an earlier check failed".into(),
+                detail: if rig.stopped() {
+                    "not run: stopped by SIGINT/SIGTERM (torque off)".into()
+                } else {
+                    "not run: an earlier check failed".into()
+                },
             });
             continue;
         }
@@ -209,6 +229,15 @@ pub fn run_selftest<S: Transport, I: Transport>(
         checks.push(check);
     }
     let _ = rig.driver.control_mut().robot_mut().limit_drive(1.0);
+    if rig.stopped() {
+        // The e-stop's torque-off stands: no move to the rest pose.
+        let _ = rig.driver.control_mut().robot_mut().torque_off_everywhere();
+        rig.driver.control().release();
+        return SelfTestReport {
+            backend: rig.backend.to_owned(),
+            checks,
+        };
+    }
     rig.driver.shut_down();
     SelfTestReport {
         backend: rig.backend.to_owned(),
@@ -411,7 +440,7 @@ fn check_motion<S: Transport, I: Transport>(
     let tol = options.tolerance_deg.to_radians();
     let step = options.move_deg.to_radians();
     let rest = super::control_loop::rest_pose_rad();
-    if let Err(e) = rig.driver.command(Command::Rest) {
+    if let Err(e) = rig.command(Command::Rest) {
         return failed(NAME, format!("rest refused: {e}"));
     }
     let off = settle_at(&mut rig.driver, &rest, tol, Duration::from_secs(10));
@@ -435,7 +464,7 @@ fn check_motion<S: Transport, I: Transport>(
         let mut pose = rest;
         pose[i] = (rest[i] + delta).clamp(lo, hi);
         let before = rig.driver.control().sensed().record.joint_position_rad;
-        if let Err(e) = rig.driver.command(Command::Hold(pose)) {
+        if let Err(e) = rig.command(Command::Hold(pose)) {
             return failed(NAME, format!("{}: hold refused: {e}", joint_name(&ids, i)));
         }
         let err = settle_at(&mut rig.driver, &pose, tol, Duration::from_secs(5));
@@ -468,7 +497,7 @@ fn check_motion<S: Transport, I: Transport>(
             );
         }
         worst = worst.max(err[i]);
-        if let Err(e) = rig.driver.command(Command::Hold(rest)) {
+        if let Err(e) = rig.command(Command::Hold(rest)) {
             return failed(NAME, format!("{}: hold refused: {e}", joint_name(&ids, i)));
         }
         settle_at(&mut rig.driver, &rest, tol, Duration::from_secs(5));
@@ -492,7 +521,7 @@ fn check_actuators<S: Transport, I: Transport>(
     const NAME: &str = "actuators";
     let (done, answer) = std::sync::mpsc::sync_channel(1);
     let started = rig.driver.control().tick_no();
-    if let Err(e) = rig.driver.command(Command::RehomeActuators { done }) {
+    if let Err(e) = rig.command(Command::RehomeActuators { done }) {
         return failed(NAME, format!("homing refused: {e}"));
     }
     if let Err(e) = rig.driver.wait(&answer, JOB_TIMEOUT) {
@@ -548,7 +577,7 @@ fn check_bus_watchdog<S: Transport, I: Transport>(
         Ok(t) => return failed(NAME, format!("still tripped after the re-arm: servo {t:?}")),
         Err(e) => return failed(NAME, format!("reading the watchdogs: {e}")),
     }
-    if let Err(e) = rig.driver.command(Command::Rest) {
+    if let Err(e) = rig.command(Command::Rest) {
         return failed(NAME, format!("rest after the trip refused: {e}"));
     }
     passed(
@@ -626,7 +655,7 @@ fn check_comm_fault<S: Transport, I: Transport>(
             format!("{} did not answer again", joint_name(&ids, 0)),
         );
     }
-    if let Err(e) = rig.driver.command(Command::Rest) {
+    if let Err(e) = rig.command(Command::Rest) {
         return failed(NAME, format!("rest after the fault refused: {e}"));
     }
     passed(NAME, format!("{} silenced: {fault}", joint_name(&ids, 0)))
@@ -687,7 +716,7 @@ fn check_temperature_limit<S: Transport, I: Transport>(
             "the cool-down did not end with the limit restored".into(),
         );
     }
-    if let Err(e) = rig.driver.command(Command::Rest) {
+    if let Err(e) = rig.command(Command::Rest) {
         return failed(NAME, format!("rest after the cool-down refused: {e}"));
     }
     passed(
@@ -724,7 +753,7 @@ fn check_estop<S: Transport, I: Transport>(
         Ok(t) => failed(NAME, format!("state {state:?}, torque {t:?}")),
         Err(e) => failed(NAME, format!("reading Torque Enable: {e}")),
     };
-    let _ = rig.driver.command(Command::Rest);
+    let _ = rig.command(Command::Rest);
     check
 }
 
@@ -746,12 +775,13 @@ pub fn selftest_config(
 pub(super) fn selftest_parts(
     backend: &'static str,
     config: &crate::config::DaemonConfig,
+    signals: super::run::Signals,
 ) -> (
     super::run::LoopParts,
     broadcast::Receiver<Event>,
     super::control_loop::CommandSender,
 ) {
-    let shared = super::run::loop_shared(backend, config, super::run::Signals::default());
+    let shared = super::run::loop_shared(backend, config, signals);
     let (events, rx) = broadcast::channel(1024);
     let (tx, commands) = super::control_loop::command_channel();
     let parts = super::run::LoopParts {
@@ -766,6 +796,8 @@ pub(super) fn selftest_parts(
 }
 
 /// The self-test on the robot's serial ports (the daemon must not be running: it holds them).
+/// `signals`: SIGUSR1 e-stops; SIGINT/SIGTERM should set both flags (torque off, and the
+/// self-test stops).
 ///
 /// # Errors
 /// A port that cannot be opened, or start-up failed (torque is off then).
@@ -773,11 +805,12 @@ pub fn selftest_hardware(
     config: crate::config::DaemonConfig,
     calibration: crate::robot::Calibration,
     options: &SelfTestOptions,
+    signals: super::run::Signals,
 ) -> Result<SelfTestReport, super::run::DaemonError> {
     let config = selftest_config(config, options);
     let period = config.control.period();
     let ports = super::run::HardwarePorts::open(&config)?;
-    let (parts, events, commands) = selftest_parts("hardware", &config);
+    let (parts, events, commands) = selftest_parts("hardware", &config, signals);
     let shared = parts.shared.clone();
     let control = super::run::start_hardware_loop(ports, config, calibration, parts)?;
     let rig = SelfTestRig {

@@ -202,6 +202,7 @@ pub fn selftest_sim(
     config: DaemonConfig,
     calibration: Calibration,
     options: &super::selftest::SelfTestOptions,
+    signals: Signals,
     after_start: impl FnOnce(&SimRobot) -> Result<(), String>,
 ) -> Result<super::selftest::SelfTestReport, DaemonError> {
     use super::selftest::{run_selftest, selftest_config, selftest_parts, SelfTestRig};
@@ -212,7 +213,7 @@ pub fn selftest_sim(
         ..WorldConfig::default()
     };
     let (robot, _mti) = build_sim_robot(world).map_err(DaemonError::Sim)?;
-    let (parts, events, commands) = selftest_parts("sim", &config);
+    let (parts, events, commands) = selftest_parts("sim", &config, signals);
     let shared = parts.shared.clone();
     let control = start_sim_loop(&robot, config, calibration, SimSpeed::Max, parts)?;
     after_start(&robot).map_err(DaemonError::Sim)?;
