@@ -359,6 +359,7 @@ fn run(rig: &mut Rig, cmd: Cmd) -> Outcome {
             gait: Box::new(gait()),
             spec: EvalSpec::default(),
             stop_at_distance: false,
+            complexity: 0.3,
             label: "test".into(),
             done: eval_done,
         },
@@ -570,4 +571,23 @@ fn a_fault_at_a_simulated_time_hits_the_same_tick() {
     for _ in 0..3 {
         assert_eq!(at_tick(), first);
     }
+}
+
+#[test]
+fn an_evaluation_reports_its_gait_complexity_in_the_status() {
+    let mut rig = Rig::new();
+    let (done, _rx) = sync_channel(1);
+    rig.command(Command::RunEvaluation {
+        gait: Box::new(gait()),
+        spec: EvalSpec::default(),
+        stop_at_distance: false,
+        complexity: 0.3,
+        label: "test".into(),
+        done,
+    })
+    .expect("accepted");
+    // Past the status's publishing period.
+    rig.steps(10);
+    let walk = rig.control.status().walk.expect("walking");
+    assert_eq!(walk.complexity, 0.3);
 }

@@ -355,6 +355,7 @@ impl<D: LoopDriver> LoopEvaluator<D> {
             gait: Box::new(gait),
             spec: *spec,
             stop_at_distance: self.settings.stop_at_distance,
+            complexity: self.settings.complexity.value(),
             label: self.settings.label.clone(),
             done,
         })?;

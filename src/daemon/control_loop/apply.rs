@@ -216,6 +216,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 gait,
                 spec,
                 stop_at_distance,
+                complexity,
                 label,
                 done,
             } => {
@@ -245,7 +246,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 let n = ((spec.timeout_s / period_s).ceil() as usize).saturating_add(8);
                 let walk = Walk {
                     gait: *gait,
-                    complexity: 0.0,
+                    complexity,
                     duration_s: spec.timeout_s,
                     t0_tick: None,
                     approach_until_tick: self.tick_no + self.ticks_of(SETTLE_S),

@@ -108,6 +108,8 @@ pub enum Command {
         spec: EvalSpec,
         /// End at `spec.distance_m` by the ground truth (the simulator's).
         stop_at_distance: bool,
+        /// The gait's complexity (for the status).
+        complexity: f64,
         /// For the status (experiment and candidate).
         label: String,
         /// Gets the samples or the fault.
