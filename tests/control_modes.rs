@@ -360,6 +360,7 @@ fn run(rig: &mut Rig, cmd: Cmd) -> Outcome {
             spec: EvalSpec::default(),
             stop_at_distance: false,
             complexity: 0.3,
+            evaluation_seed: 0,
             label: "test".into(),
             done: eval_done,
         },
@@ -582,6 +583,7 @@ fn an_evaluation_reports_its_gait_complexity_in_the_status() {
         spec: EvalSpec::default(),
         stop_at_distance: false,
         complexity: 0.3,
+        evaluation_seed: 0,
         label: "test".into(),
         done,
     })

@@ -30,7 +30,8 @@ use std::time::Duration;
 use super::control_loop::{send_command, Command, CommandSender, ControlLoop, Envelope};
 use crate::gait::{Complexity, Gait};
 use crate::supervisor::{
-    EvalFault, EvalSpec, EvaluationOutcome, Evaluator, ExperimentConfig, PositionSource,
+    EvalFault, EvalSpec, EvaluationKey, EvaluationOutcome, Evaluator, ExperimentConfig,
+    PositionSource,
 };
 use crate::transport::Transport;
 
@@ -262,6 +263,8 @@ pub struct LoopEvaluator<D: LoopDriver> {
     settings: EvaluationSettings,
     stopping: Arc<AtomicBool>,
     gait: Option<(Vec<f64>, Gait)>,
+    /// The key of the evaluation being prepared (it seeds the simulator's randomness).
+    key: Option<EvaluationKey>,
 }
 
 /// The daemon's evaluator: the loop on its own thread.
@@ -293,6 +296,7 @@ impl<D: LoopDriver> LoopEvaluator<D> {
             settings,
             stopping,
             gait: None,
+            key: None,
         }
     }
 
@@ -356,6 +360,7 @@ impl<D: LoopDriver> LoopEvaluator<D> {
             spec: *spec,
             stop_at_distance: self.settings.stop_at_distance,
             complexity: self.settings.complexity.value(),
+            evaluation_seed: self.key.map_or(0, |k| k.seed()),
             label: self.settings.label.clone(),
             done,
         })?;
@@ -374,6 +379,10 @@ impl<D: LoopDriver> LoopEvaluator<D> {
 }
 
 impl<D: LoopDriver> Evaluator for LoopEvaluator<D> {
+    fn set_key(&mut self, key: EvaluationKey) {
+        self.key = Some(key);
+    }
+
     fn prepare(&mut self, genotype: &[f64], _spec: &EvalSpec) -> Result<(), EvalFault> {
         let gait = self.gait_of(genotype)?;
         let lengths_mm = self

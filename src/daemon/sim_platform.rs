@@ -60,11 +60,11 @@ pub fn world_reset_of(robot: &SimRobot, planned: EvaluationFaults) -> WorldReset
             tilt_rad: [0.0; 2],
         };
         robot.with_plant_as::<PhysicsPlant, _>(|p| match why {
-            ResetFor::Evaluation => p.reset_canonical(&pose),
+            ResetFor::Evaluation { seed } => p.reset_canonical(&pose, seed),
             // Standing a fallen robot up does not cool its servos.
             ResetFor::StandUp => p.reset_to(&pose),
         });
-        if why == ResetFor::Evaluation {
+        if matches!(why, ResetFor::Evaluation { .. }) {
             let now = robot.now();
             for (delay, fault) in planned.next().unwrap_or_default() {
                 if let Err(e) = robot.inject_at(now.after(delay), fault) {

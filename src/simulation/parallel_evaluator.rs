@@ -9,7 +9,8 @@
 //! threads, each with a [`SimEvaluator`] of its own, brought up once and kept for the whole run
 //! (its own world; rapier is built without its `parallel` feature, so a world is
 //! deterministic). The outcomes are cached, keyed by the exact
-//! bits of the genotype. The supervisor then walks its queue as always — a journal line before
+//! bits of the genotype and the evaluation's [`EvaluationKey`] (which seeds the simulator's
+//! randomness, so the same genotype under another key is another evaluation). The supervisor then walks its queue as always — a journal line before
 //! every effect, in the same order — and [`Evaluator::prepare`] / [`Evaluator::evaluate`] hand
 //! back the cached outcome. A miss (a retry after a fault, an individual re-issued after a
 //! discard whose outcome was already used, an evaluator that was not told) is computed on the
@@ -29,7 +30,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use super::sim_evaluator::{BringUpError, SimEvaluator, SimEvaluatorConfig};
-use crate::supervisor::{EvalFault, EvalSpec, EvaluationOutcome, Evaluator};
+use crate::supervisor::{EvalFault, EvalSpec, EvaluationKey, EvaluationOutcome, Evaluator};
 
 /// An outcome computed ahead: a fault of `prepare`, or what `evaluate` returned.
 #[derive(Debug, Clone)]
@@ -38,10 +39,10 @@ enum Precomputed {
     Evaluated(Result<EvaluationOutcome, EvalFault>),
 }
 
-type Key = Vec<u64>;
+type Key = (Vec<u64>, Option<EvaluationKey>);
 
-fn key(genotype: &[f64]) -> Key {
-    genotype.iter().map(|g| g.to_bits()).collect()
+fn key(genotype: &[f64], evaluation: Option<EvaluationKey>) -> Key {
+    (genotype.iter().map(|g| g.to_bits()).collect(), evaluation)
 }
 
 /// Statistics of the cache (for tests and progress reports).
@@ -67,6 +68,8 @@ pub struct ParallelSimEvaluator {
     staged: Option<Result<EvaluationOutcome, EvalFault>>,
     /// Whether `sequential` was prepared for the current individual.
     sequential_prepared: bool,
+    /// The key of the evaluation being prepared (the supervisor's [`Evaluator::set_key`]).
+    key: Option<EvaluationKey>,
     stats: ParallelStats,
     /// Called with the number of evaluations finished ahead, as they finish (progress bars).
     on_precomputed: Option<Box<dyn Fn(u64) + Send + Sync>>,
@@ -112,6 +115,7 @@ impl ParallelSimEvaluator {
             cache: HashMap::new(),
             staged: None,
             sequential_prepared: false,
+            key: None,
             stats: ParallelStats::default(),
             on_precomputed: None,
         })
@@ -152,10 +156,14 @@ impl ParallelSimEvaluator {
         !self.config.morphology
     }
 
-    /// Evaluates `genotypes` on up to `threads` robots (one per thread); the outcomes in input
-    /// order.
-    fn compute_all(&self, genotypes: &[Vec<f64>], spec: &EvalSpec) -> Vec<Precomputed> {
-        let n = genotypes.len();
+    /// Evaluates `upcoming` (each genotype under its key) on up to `threads` robots (one per
+    /// thread); the outcomes in input order.
+    fn compute_all(
+        &self,
+        upcoming: &[(Vec<f64>, EvaluationKey)],
+        spec: &EvalSpec,
+    ) -> Vec<Precomputed> {
+        let n = upcoming.len();
         let next = AtomicUsize::new(0);
         let results: Mutex<Vec<Option<Precomputed>>> = Mutex::new(vec![None; n]);
         let workers = self.threads.min(n).max(1);
@@ -176,7 +184,8 @@ impl ParallelSimEvaluator {
                         .lock()
                         .unwrap_or_else(std::sync::PoisonError::into_inner);
                     let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        evaluate_on(&mut robot, config, &genotypes[i], spec)
+                        let (genotype, key) = &upcoming[i];
+                        evaluate_on(&mut robot, config, genotype, *key, spec)
                     }))
                     .unwrap_or_else(|panic| {
                         // A robot that panicked is not trusted again: the next one is new.
@@ -219,6 +228,7 @@ fn evaluate_on(
     slot: &mut Option<SimEvaluator>,
     config: &SimEvaluatorConfig,
     genotype: &[f64],
+    key: EvaluationKey,
     spec: &EvalSpec,
 ) -> Precomputed {
     if slot.is_none() {
@@ -236,6 +246,7 @@ fn evaluate_on(
             detail: "no simulated robot".into(),
         });
     };
+    robot.set_key(key);
     let outcome = evaluate_prepared(robot, genotype, spec);
     // A fault can leave state the canonical reset does not undo (a servo's latched overload
     // alert, an overheating cool-down): the next evaluation on this thread gets a new robot.
@@ -257,26 +268,31 @@ fn evaluate_prepared(robot: &mut SimEvaluator, genotype: &[f64], spec: &EvalSpec
 }
 
 impl Evaluator for ParallelSimEvaluator {
-    fn upcoming(&mut self, genotypes: &[Vec<f64>], spec: &EvalSpec) {
+    fn upcoming(&mut self, upcoming: &[(Vec<f64>, EvaluationKey)], spec: &EvalSpec) {
         self.cache.clear();
-        if !self.parallel() || genotypes.is_empty() {
+        if !self.parallel() || upcoming.is_empty() {
             return;
         }
-        let outcomes = self.compute_all(genotypes, spec);
+        let outcomes = self.compute_all(upcoming, spec);
         self.stats.precomputed += outcomes.len() as u64;
         // Reversed so that `pop` hands out duplicates in queue order (they are equal anyway).
-        for (g, o) in genotypes.iter().zip(outcomes).rev() {
-            self.cache.entry(key(g)).or_default().push(o);
+        for ((g, k), o) in upcoming.iter().zip(outcomes).rev() {
+            self.cache.entry(key(g, Some(*k))).or_default().push(o);
         }
+    }
+
+    fn set_key(&mut self, key: EvaluationKey) {
+        self.key = Some(key);
     }
 
     fn prepare(&mut self, genotype: &[f64], spec: &EvalSpec) -> Result<(), EvalFault> {
         self.staged = None;
         self.sequential_prepared = false;
-        if let Some(list) = self.cache.get_mut(&key(genotype)) {
+        let cache_key = key(genotype, self.key);
+        if let Some(list) = self.cache.get_mut(&cache_key) {
             if let Some(found) = list.pop() {
                 if list.is_empty() {
-                    self.cache.remove(&key(genotype));
+                    self.cache.remove(&cache_key);
                 }
                 self.stats.hits += 1;
                 return match found {
@@ -291,7 +307,12 @@ impl Evaluator for ParallelSimEvaluator {
         if self.parallel() {
             self.stats.misses += 1;
         }
-        self.sequential()?.prepare(genotype, spec)?;
+        let evaluation = self.key;
+        let robot = self.sequential()?;
+        if let Some(k) = evaluation {
+            robot.set_key(k);
+        }
+        robot.prepare(genotype, spec)?;
         self.sequential_prepared = true;
         Ok(())
     }
@@ -305,7 +326,11 @@ impl Evaluator for ParallelSimEvaluator {
             return r;
         }
         let prepared = std::mem::take(&mut self.sequential_prepared);
+        let evaluation = self.key;
         let robot = self.sequential()?;
+        if let Some(k) = evaluation {
+            robot.set_key(k);
+        }
         if !prepared {
             robot.prepare(genotype, spec)?;
         }

@@ -216,6 +216,10 @@ impl SimEvaluator {
 }
 
 impl Evaluator for SimEvaluator {
+    fn set_key(&mut self, key: crate::supervisor::EvaluationKey) {
+        self.evaluator.set_key(key);
+    }
+
     fn prepare(&mut self, genotype: &[f64], spec: &EvalSpec) -> Result<(), EvalFault> {
         self.evaluator.prepare(genotype, spec)
     }

@@ -8,7 +8,7 @@ use std::time::Duration;
 use super::config::EvalSpec;
 use super::fault::EvalFault;
 use super::journal::SampleRecord;
-use super::roles::{EvaluationOutcome, Evaluator};
+use super::roles::{EvaluationKey, EvaluationOutcome, Evaluator};
 
 /// Sample period of the fake control loop (100 Hz, as the real one).
 pub const SAMPLE_PERIOD_S: f64 = 0.01;
@@ -48,6 +48,8 @@ pub struct ZdtEvaluator {
     pub maintenance: Vec<&'static str>,
     /// A wall-clock pause in every evaluation (to give a kill -9 test moments to hit).
     pub delay: Duration,
+    /// The keys the supervisor set, in order (one before every preparation).
+    pub keys: Vec<EvaluationKey>,
 }
 
 impl Default for ZdtEvaluator {
@@ -61,6 +63,7 @@ impl Default for ZdtEvaluator {
             prepare_calls: 0,
             maintenance: Vec::new(),
             delay: Duration::ZERO,
+            keys: Vec::new(),
         }
     }
 }
@@ -88,6 +91,10 @@ impl ZdtEvaluator {
 }
 
 impl Evaluator for ZdtEvaluator {
+    fn set_key(&mut self, key: EvaluationKey) {
+        self.keys.push(key);
+    }
+
     fn prepare(&mut self, _genotype: &[f64], _spec: &EvalSpec) -> Result<(), EvalFault> {
         self.prepare_calls += 1;
         Ok(())

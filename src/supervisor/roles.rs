@@ -57,15 +57,49 @@ pub struct EvaluationOutcome {
     pub phenotype: serde_json::Value,
 }
 
+/// Which evaluation this is, for the simulator's randomness: the run's seed, the candidate, and
+/// how many of the candidate's earlier attempts ended with a result or a fault. An attempt lost to
+/// a crash (journaled as interrupted) does not count, so the attempt that replaces it has its key
+/// and the resumed run evaluates exactly what the uninterrupted one did; a retried or re-tested
+/// candidate gets a new key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct EvaluationKey {
+    /// The experiment's seed.
+    pub run_seed: u64,
+    /// The candidate's id.
+    pub candidate: u64,
+    /// Earlier attempts of the candidate that ended with a result or a fault.
+    pub try_no: u32,
+}
+
+impl EvaluationKey {
+    /// The key as one seed (SplitMix64 over its parts: neighbouring keys give unrelated seeds).
+    pub fn seed(&self) -> u64 {
+        let mut z = self.run_seed;
+        for part in [self.candidate, u64::from(self.try_no)] {
+            z = (z ^ part).wrapping_add(0x9E37_79B9_7F4A_7C15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+        }
+        z
+    }
+}
+
 /// The robot (real or simulated) as the supervisor drives it.
 pub trait Evaluator {
-    /// The individuals about to be evaluated, in the order the supervisor will take them: called
+    /// The individuals about to be evaluated (with the key each would be evaluated with), in the
+    /// order the supervisor will take them: called
     /// once a generation's queue is formed (after its `generation_asked` line, and again with
     /// what is left of it when a run resumes). A hint only — the supervisor still calls
     /// [`Evaluator::prepare`] and [`Evaluator::evaluate`] for each, in order, and journals each
     /// as before. An evaluator whose results depend on the genotype alone may compute them ahead
     /// (in parallel) here; the default does nothing.
-    fn upcoming(&mut self, _genotypes: &[Vec<f64>], _spec: &EvalSpec) {}
+    fn upcoming(&mut self, _upcoming: &[(Vec<f64>, EvaluationKey)], _spec: &EvalSpec) {}
+    /// The key of the evaluation the next [`Evaluator::prepare`] and [`Evaluator::evaluate`]
+    /// are for (called before every preparation). The simulator keys its randomness by it; the
+    /// robot has no use for it.
+    fn set_key(&mut self, _key: EvaluationKey) {}
     /// Sets the leg lengths for `genotype` and moves to the start pose.
     fn prepare(&mut self, genotype: &[f64], spec: &EvalSpec) -> Result<(), EvalFault>;
     /// Walks the gait until the distance or the timeout of `spec`, recording samples.

@@ -353,17 +353,18 @@ impl Supervisor {
             };
             let spec = self.state.config.evaluation;
             if announced != Some(self.state.generation) {
-                let genotypes: Vec<Vec<f64>> = self
+                let upcoming: Vec<(Vec<f64>, EvaluationKey)> = self
                     .state
                     .queue
                     .iter()
-                    .map(|c| c.genotype.clone())
+                    .map(|c| (c.genotype.clone(), self.state.key_of(c.id)))
                     .collect();
-                evaluator.upcoming(&genotypes, &spec);
+                evaluator.upcoming(&upcoming, &spec);
                 announced = Some(self.state.generation);
             }
             if !prepared {
                 let t = Instant::now();
+                evaluator.set_key(self.state.key_of(candidate.id));
                 match evaluator.prepare(&candidate.genotype, &spec) {
                     Ok(()) => prepared = true,
                     Err(fault) => {

@@ -34,6 +34,9 @@ pub(super) struct RunState {
     pub(super) discarded: u64,
     pub(super) faults: u64,
     pub(super) status: Status,
+    /// Per candidate id, its attempts that ended with a result or a fault (not an interruption):
+    /// the `try_no` of its next [`EvaluationKey`].
+    pub(super) tries: std::collections::BTreeMap<u64, u32>,
     /// (genotype, objectives) of every kept evaluation, for the front so far.
     pub(super) kept: Vec<(Vec<f64>, [f64; 2])>,
 }
@@ -58,7 +61,17 @@ impl RunState {
             faults: 0,
             status: Status::Running,
             kept: Vec::new(),
+            tries: std::collections::BTreeMap::new(),
         })
+    }
+
+    /// The key the candidate `id` is evaluated with next.
+    pub(super) fn key_of(&self, id: u64) -> EvaluationKey {
+        EvaluationKey {
+            run_seed: self.config.seed,
+            candidate: id,
+            try_no: self.tries.get(&id).copied().unwrap_or(0),
+        }
     }
 
     pub(super) fn front_id(&self) -> Result<u64, String> {
@@ -158,6 +171,7 @@ impl RunState {
                     return Err("the result's genotype is not the candidate's".into());
                 }
                 self.open_attempt = None;
+                *self.tries.entry(rec.id).or_default() += 1;
                 self.pending = Some(Pending::Result(Box::new(rec.clone())));
             }
             Entry::Fault {
@@ -170,6 +184,10 @@ impl RunState {
                     }
                 }
                 self.open_attempt = None;
+                // An attempt that ended (not one a crash cut short) moves the candidate's key on.
+                if attempt.is_some() && *fault != EvalFault::Interrupted {
+                    *self.tries.entry(*id).or_default() += 1;
+                }
                 self.pending = Some(Pending::Fault(fault.clone()));
                 self.faults += 1;
                 self.faults_in_a_row += 1;

@@ -848,3 +848,60 @@ fn the_supervisor_can_move_to_the_daemon_thread() {
     send::<Supervisor>();
     send::<ExperimentView>();
 }
+
+/// The evaluation key (what seeds the simulator's randomness) moves on with a candidate's
+/// finished attempts — a fault and its retry get different keys — but not with an attempt a
+/// crash cut short: the attempt that replaces it after the resume has the lost attempt's key.
+#[test]
+fn a_fault_moves_the_evaluation_key_on_and_a_crash_does_not() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut robot = ZdtEvaluator::default();
+    robot.faults.insert(0, EvalFault::ImuStale);
+    let mut sup = Supervisor::create(tmp.path(), config("keys", 16, 5)).unwrap();
+    let mut op = AutomaticOperator {
+        on_fault: OperatorAction::Retry,
+    };
+    assert!(matches!(
+        sup.run(&mut robot, &mut op).unwrap(),
+        RunEnd::Finished(_)
+    ));
+    let first = robot.keys[0];
+    assert_eq!(first.run_seed, 5);
+    assert_eq!(first.try_no, 0);
+    assert_eq!(
+        robot.keys[1],
+        EvaluationKey { try_no: 1, ..first },
+        "the retry after the fault"
+    );
+    assert_eq!(robot.keys[2].try_no, 0, "the next candidate");
+    assert_ne!(robot.keys[2].candidate, first.candidate);
+
+    // A crash while the first attempt's result is written: on resume the attempt is journaled
+    // as interrupted and evaluated again, with the same key.
+    let tmp = tempfile::tempdir().unwrap();
+    let mut robot = ZdtEvaluator::default();
+    let mut sup = Supervisor::create(tmp.path(), config("crash", 16, 5)).unwrap();
+    // Written so far: experiment_started. Then generation_asked, evaluation_started; the
+    // third write (the result) fails.
+    sup.journal_mut().inject_crash(2, 0);
+    assert!(sup.run(&mut robot, &mut op).is_err());
+    let dir = sup.dir().to_path_buf();
+    drop(sup);
+    let mut sup = Supervisor::resume(&dir).unwrap();
+    assert!(matches!(
+        sup.run(&mut robot, &mut op).unwrap(),
+        RunEnd::Finished(_)
+    ));
+    // The lost attempt was evaluated, journaled as interrupted, and evaluated again.
+    assert_eq!(robot.evaluate_calls, 17);
+    assert!(entries(sup.dir()).iter().any(|e| matches!(
+        e,
+        Entry::Fault {
+            fault: EvalFault::Interrupted,
+            attempt: Some(0),
+            ..
+        }
+    )));
+    assert_eq!(robot.keys[0], robot.keys[1], "{:?}", &robot.keys[..3]);
+    assert_eq!(robot.keys[0].try_no, 0);
+}

@@ -124,7 +124,9 @@ pub struct WorldConfig {
     pub joint_limits: bool,
     /// Seed of the start-pose jitter.
     pub seed: u64,
-    /// Each joint's start angle is offset by a uniform random amount in ±this, rad (default 0).
+    /// Each joint's start angle is offset by a uniform random amount in ±this, rad (default 0),
+    /// drawn from [`Self::seed`] mixed with the evaluation's seed at each canonical reset
+    /// ([`PhysicsPlant::reset_canonical`]).
     pub start_jitter_rad: f64,
     /// Actuator extensions at power-up, mm (channel order; the actuators are not homed).
     pub start_extension_mm: [f64; ACTUATORS],
@@ -231,6 +233,9 @@ pub struct PhysicsPlant {
     push: Option<(V3, V3)>,
     /// Explicit torques on the trunk (0) and the leg links (1 + joint), N·m, world frame.
     torques: [V3; 1 + JOINTS],
+    /// Seed of the next reset's start-pose jitter: the configuration's, or the one an
+    /// evaluation's canonical reset derives from its own key.
+    jitter_seed: u64,
 }
 
 fn v3(a: V3) -> Vector {
@@ -269,6 +274,7 @@ impl PhysicsPlant {
 
     /// A robot from `desc`, standing at the description's default pose, servos torque-off.
     pub fn new(desc: RobotDescription, config: WorldConfig) -> Result<Self, WorldError> {
+        let seed = config.seed;
         if !(0.0001..=0.005).contains(&config.dt_s) {
             return Err(WorldError::BadStep { dt_s: config.dt_s });
         }
@@ -305,6 +311,7 @@ impl PhysicsPlant {
             fallen: false,
             push: None,
             torques: [[0.0; 3]; 1 + JOINTS],
+            jitter_seed: seed,
         };
         plant.reset_to(&pose);
         Ok(plant)
@@ -350,7 +357,7 @@ impl PhysicsPlant {
     pub fn reset_to(&mut self, pose: &StartPose) {
         let mut pose = *pose;
         if self.config.start_jitter_rad > 0.0 {
-            let mut rng = ChaCha8Rng::seed_from_u64(self.config.seed);
+            let mut rng = ChaCha8Rng::seed_from_u64(self.jitter_seed);
             let j = self.config.start_jitter_rad;
             for q in &mut pose.joints_rad {
                 *q += rng.random_range(-j..=j);
@@ -381,8 +388,11 @@ impl PhysicsPlant {
 
     /// The canonical start of an evaluation: [`Self::reset_to`] `pose`, and every servo back
     /// at the ambient temperature, so that what happened before the reset (a long wait, earlier
-    /// walks) leaves nothing in the state an evaluation starts from.
-    pub fn reset_canonical(&mut self, pose: &StartPose) {
+    /// walks) leaves nothing in the state an evaluation starts from. `evaluation_seed` keys the
+    /// evaluation's randomness (the start-pose jitter) with the configuration's seed, so that it
+    /// depends on which evaluation this is, not on what this world ran before.
+    pub fn reset_canonical(&mut self, pose: &StartPose, evaluation_seed: u64) {
+        self.jitter_seed = mix_seeds(self.config.seed, evaluation_seed);
         let ambient = self.config.thermal.ambient_c;
         for s in &mut self.servos {
             s.temperature_c = ambient;
@@ -809,6 +819,15 @@ impl Plant for PhysicsPlant {
             self.physics_step();
         }
     }
+}
+
+/// One seed from two (SplitMix64's finaliser over their combination): nearby inputs give
+/// unrelated seeds.
+fn mix_seeds(a: u64, b: u64) -> u64 {
+    let mut z = a ^ b.wrapping_mul(0x9E37_79B9_7F4A_7C15).rotate_left(17);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
 }
 
 #[cfg(test)]

@@ -217,6 +217,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 spec,
                 stop_at_distance,
                 complexity,
+                evaluation_seed,
                 label,
                 done,
             } => {
@@ -233,7 +234,12 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                 let start = self.start_pose(&gait);
                 if let Some(reset) = &self.world_reset {
                     // The operator confirmed the reset: on the sim, the world is reset.
-                    reset(&start, ResetFor::Evaluation);
+                    reset(
+                        &start,
+                        ResetFor::Evaluation {
+                            seed: evaluation_seed,
+                        },
+                    );
                     let _ = self.robot.drain_imu();
                     self.safety.clear(FaultKind::Fall);
                     self.fall_grace_until_tick = self.tick_no + self.ticks_of(FALL_GRACE_S);

@@ -110,6 +110,9 @@ pub enum Command {
         stop_at_distance: bool,
         /// The gait's complexity (for the status).
         complexity: f64,
+        /// Seeds the simulated world's randomness for this evaluation (its
+        /// [`EvaluationKey`](crate::supervisor::EvaluationKey)'s seed); unused on the robot.
+        evaluation_seed: u64,
         /// For the status (experiment and candidate).
         label: String,
         /// Gets the samples or the fault.

@@ -218,8 +218,12 @@ pub type WorldReset = Box<dyn Fn(&[f64; JOINT_COUNT], ResetFor) + Send>;
 pub enum ResetFor {
     /// A fallen (or sunk) robot stood up before an evaluation is prepared.
     StandUp,
-    /// The start of an evaluation: the canonical state it starts from.
-    Evaluation,
+    /// The start of an evaluation: the canonical state it starts from, its randomness seeded
+    /// by `seed` (the evaluation's key).
+    Evaluation {
+        /// The evaluation's seed.
+        seed: u64,
+    },
 }
 
 /// The running loop (see the [module docs](self)).
