@@ -27,7 +27,8 @@ while true; do
   yes '' | "$BIN" evolve --socket "$S" --complexity 0.2 --evaluations 64 --seed 1 >>"$W/evolve.out" 2>&1 &
   EPID=$!
   if [ "$kills" -lt "$KILLS" ]; then
-    sleep "$(awk -v r="$RANDOM" 'BEGIN { printf "%.2f", 2 + 12 * r / 32767 }')"
+    # Within the first seconds: the whole run takes a few seconds at --sim-speed max.
+    sleep "$(awk -v r="$RANDOM" 'BEGIN { printf "%.2f", 0.2 + 1.5 * r / 32767 }')"
     if kill -0 "$EPID" 2>/dev/null; then
       kill -9 "$DPID"
       kills=$((kills + 1))
