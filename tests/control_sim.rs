@@ -180,6 +180,11 @@ fn a_pushed_over_robot_has_fallen() {
         let [_, x, y, _] = r.body_pose.expect("ground truth").orientation;
         (1.0 - 2.0 * (x * x + y * y)).clamp(-1.0, 1.0).acos()
     };
+    // The last sample is the tick that found the fall: the IMU shows the tilt there too.
+    let imu_tilt = last.orientation_rad[0]
+        .abs()
+        .max(last.orientation_rad[1].abs());
+    assert!(imu_tilt > 0.5, "{:?}", last.orientation_rad);
     assert!(
         tilt(first) < 0.2 && tilt(last) > 0.5,
         "{} → {}",

@@ -107,6 +107,27 @@ pub fn length_change_deadline_s(from: Option<&[f64]>, to: &[f64; 8]) -> f64 {
     (longest_mm / crate::robot::ACTUATOR_SPEED_MM_S * 1.5 + 10.0).min(LENGTH_CHANGE_TIMEOUT_S)
 }
 
+/// A walk's sample of this tick: what was sensed, at walk time `t_s`, with the ground truth's body
+/// pose and forward/lateral position from the walk's start where there is a ground truth.
+fn walk_sample(
+    sensed: &Sensed,
+    t_s: f64,
+    start_pose: Option<BodyPose>,
+    truth: &Option<GroundTruth>,
+) -> SampleRecord {
+    let mut r = sensed.record.clone();
+    r.time_s = t_s;
+    if let Some(start) = start_pose {
+        if let Some(p) = truth.as_ref().and_then(|f| f()) {
+            let (f, l) = SampleRecord::forward_lateral(&start, &p);
+            r.forward_m = Some(f);
+            r.lateral_m = Some(l);
+            r.body_pose = Some(p);
+        }
+    }
+    r
+}
+
 /// The rest pose: the default gait (all genes 0.5, complexity 0) at t = 0, legs under the body.
 pub fn rest_pose_rad() -> [f64; JOINT_COUNT] {
     let genes = [0.5; crate::gait::params::GAIT_GENES];
@@ -480,6 +501,14 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             .t0_tick
             .map_or(0.0, |t0| ticks_to_s(self.period, self.tick_no - t0));
         let start_pose = w.start_pose;
+        if fault == Some(EvalFault::Fell) && w.samples.len() < w.samples.capacity() {
+            // The tick that found the fall: its sample shows the tilt that ended the walk.
+            if let Some(t0) = w.t0_tick {
+                let t = ticks_to_s(self.period, self.tick_no - t0);
+                w.samples
+                    .push(walk_sample(&self.sensed, t, start_pose, &self.truth));
+            }
+        }
         let samples = std::mem::take(&mut w.samples);
         let eval = w.eval.take();
         let distance_m = start_pose
@@ -840,17 +869,8 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
                         w.gait.targets(gt, &mut targets);
                         let mut forward = None;
                         if w.samples.len() < w.samples.capacity() {
-                            let mut r = self.sensed.record.clone();
-                            r.time_s = gt;
-                            if let Some(start) = w.start_pose {
-                                if let Some(p) = self.truth.as_ref().and_then(|f| f()) {
-                                    let (f, l) = SampleRecord::forward_lateral(&start, &p);
-                                    r.forward_m = Some(f);
-                                    r.lateral_m = Some(l);
-                                    r.body_pose = Some(p);
-                                    forward = Some(f);
-                                }
-                            }
+                            let r = walk_sample(&self.sensed, gt, w.start_pose, &self.truth);
+                            forward = r.forward_m;
                             w.samples.push(r);
                         }
                         let far = match (forward, w.eval.as_ref().and_then(|e| e.distance_m)) {
