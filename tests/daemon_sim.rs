@@ -494,3 +494,30 @@ fn preparing_leg_lengths_with_a_silent_board_ends_in_a_fault_not_a_hang() {
     );
     d.shutdown();
 }
+
+/// A daemon restarted without a power cycle finds the servos at the Status Return Level it set
+/// (1: no reply to a write): start-up reads the level first instead of waiting for replies that
+/// never come.
+#[test]
+fn start_up_after_a_restart_without_power_cycle_finds_the_servos_silent_to_writes() {
+    let d = Daemon::start_sim_with(
+        DaemonConfig::default(),
+        Calibration::nominal(),
+        SimSpeed::Max,
+        Arc::new(AtomicBool::new(false)),
+        |robot| {
+            let mut bus = dyret::dynamixel::DynamixelBus::new(
+                robot.servo_port(),
+                dyret::dynamixel::BusConfig::default(),
+            );
+            for id in 0..12 {
+                bus.write_field(id, &mx::STATUS_RETURN_LEVEL, 1)
+                    .map_err(|e| e.to_string())?;
+            }
+            Ok(())
+        },
+    )
+    .expect("start-up with the servos at Status Return Level 1");
+    wait_state(&d, RobotState::Resting, Duration::from_secs(5));
+    d.shutdown();
+}

@@ -55,6 +55,10 @@ pub struct SimArgs {
     /// torque-off until the host enables them) instead of the kinematic plant.
     #[arg(long)]
     pub physics: bool,
+    /// With --physics: hold the trunk on a stand, feet 10 cm above the ground, as for
+    /// `dyret selftest` on the robot.
+    #[arg(long, requires = "physics")]
+    pub on_stand: bool,
 }
 
 /// Subcommands of `dyret sim`.
@@ -89,8 +93,11 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     }
     // The MtiHandle (fault injection) is not needed when serving a pty.
     let (robot, _mti) = if args.physics {
-        let world =
-            PhysicsPlant::dyret(WorldConfig::default()).context("building the physics world")?;
+        let world = PhysicsPlant::dyret(WorldConfig {
+            on_stand_clearance_m: args.on_stand.then_some(0.1),
+            ..WorldConfig::default()
+        })
+        .context("building the physics world")?;
         SimRobot::dyret_with_mti(world, SimConfig::default(), MtiConfig::default())
     } else {
         SimRobot::dyret_with_default_mti()

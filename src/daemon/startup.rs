@@ -217,6 +217,15 @@ pub fn bring_up<S: Transport, I: Transport, E: std::fmt::Display>(
             firmware = info.firmware_version,
             "servo found"
         );
+        // What the servo answers now (a daemon restarted without a power cycle finds the Status
+        // Return Level it set, 1, under which a write gets no reply; the bus must not wait for
+        // one) and its Return Delay Time, before anything is written.
+        bus.learn_timing(id).map_err(|e| {
+            servo_err(problem_of(
+                &e,
+                "reading its Return Delay Time and Status Return Level",
+            ))
+        })?;
         configure_servo(
             &mut bus,
             id,
