@@ -316,23 +316,20 @@ impl<S: Transport, I: Transport> Robot<S, I> {
 
     /// Applies the per-servo settings of `settings` (Status Return Level, position gains and,
     /// with `return_delay`, Return Delay Time — EEPROM, kept over a reboot) to the servo of
-    /// joint index `i`, as start-up does.
+    /// `joint`, as start-up does.
     ///
     /// # Errors
     /// The step that failed (its control-table name) and the bus error.
     pub fn configure_servo(
         &mut self,
-        i: usize,
+        joint: Joint,
         settings: &ServoSettings,
         return_delay: bool,
     ) -> Result<(), (&'static str, BusError)> {
-        let Some(&id) = self.ids.get(i) else {
-            return Err(("joint index", BusError::Timeout { id: 0 }));
-        };
         servo_bus::configure_servo(
             &mut self.bus,
-            id,
-            Joint::ALL[i],
+            self.ids[joint.index()],
+            joint,
             return_delay.then(|| Duration::from_micros(u64::from(settings.return_delay_us))),
             settings.status_return_level,
             Some(settings),

@@ -233,12 +233,9 @@ pub fn run_selftest<S: Transport, I: Transport>(
         // The e-stop's torque-off stands: no move to the rest pose.
         let _ = rig.driver.control_mut().robot_mut().torque_off_everywhere();
         rig.driver.control().release();
-        return SelfTestReport {
-            backend: rig.backend.to_owned(),
-            checks,
-        };
+    } else {
+        rig.driver.shut_down();
     }
-    rig.driver.shut_down();
     SelfTestReport {
         backend: rig.backend.to_owned(),
         checks,

@@ -152,6 +152,16 @@ impl ParallelSimEvaluator {
         slot.as_mut().ok_or(EvalFault::Interrupted)
     }
 
+    /// The sequential robot, told the current evaluation's key.
+    fn keyed_sequential(&mut self) -> Result<&mut SimEvaluator, EvalFault> {
+        let key = self.key;
+        let robot = self.sequential()?;
+        if let Some(k) = key {
+            robot.set_key(k);
+        }
+        Ok(robot)
+    }
+
     fn parallel(&self) -> bool {
         !self.config.morphology
     }
@@ -307,12 +317,7 @@ impl Evaluator for ParallelSimEvaluator {
         if self.parallel() {
             self.stats.misses += 1;
         }
-        let evaluation = self.key;
-        let robot = self.sequential()?;
-        if let Some(k) = evaluation {
-            robot.set_key(k);
-        }
-        robot.prepare(genotype, spec)?;
+        self.keyed_sequential()?.prepare(genotype, spec)?;
         self.sequential_prepared = true;
         Ok(())
     }
@@ -326,11 +331,7 @@ impl Evaluator for ParallelSimEvaluator {
             return r;
         }
         let prepared = std::mem::take(&mut self.sequential_prepared);
-        let evaluation = self.key;
-        let robot = self.sequential()?;
-        if let Some(k) = evaluation {
-            robot.set_key(k);
-        }
+        let robot = self.keyed_sequential()?;
         if !prepared {
             robot.prepare(genotype, spec)?;
         }

@@ -367,7 +367,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             self.robot.reboot(id).map_err(|e| what("reboot", e))?;
             // Return Delay Time is in EEPROM: the reboot kept it.
             self.robot
-                .configure_servo(i, &s, false)
+                .configure_servo(joint, &s, false)
                 .map_err(|(step, e)| what(step, e))?;
         }
         self.profile(true);

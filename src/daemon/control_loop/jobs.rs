@@ -9,7 +9,7 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         let s = self.config.servo_settings.clone();
         for (i, &id) in self.ids.iter().enumerate() {
             self.robot
-                .configure_servo(i, &s, true)
+                .configure_servo(Joint::ALL[i], &s, true)
                 .map_err(|(step, e)| EvalFault::CommFailure {
                     detail: format!("configuring servo {id} after the reboot: {step}: {e}"),
                 })?;
