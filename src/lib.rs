@@ -12,6 +12,8 @@ pub mod dynamixel;
 pub mod evolution;
 pub mod gait;
 pub mod imu;
+pub mod mocap;
+pub mod position;
 pub mod report;
 pub mod robot;
 #[cfg(feature = "sim")]

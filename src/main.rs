@@ -65,6 +65,8 @@ enum Command {
     Events(cli::control::EventsArgs),
     /// Reboot the servos with a hardware alert (clears it); torque stays off, then `rest`.
     Reboot(cli::control::SimpleArgs),
+    /// Motion capture (OptiTrack Motive over NatNet): `watch` the live stream.
+    Mocap(cli::mocap::MocapArgs),
 }
 
 fn main() -> ExitCode {
@@ -120,5 +122,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Stop(args) => cli::control::run_stop(&args),
         Command::Events(args) => cli::control::run_events(&args),
         Command::Reboot(args) => cli::control::run_reboot(&args),
+        Command::Mocap(args) => cli::mocap::run(&args),
     }
 }

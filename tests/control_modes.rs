@@ -98,7 +98,7 @@ impl Rig {
             shared: shared.clone(),
             events: events_tx,
             commands: rx,
-            truth: None,
+            position: None,
             world_reset: None,
         };
         let control = start_sim_loop(&robot, config, Calibration::nominal(), SimSpeed::Max, parts)

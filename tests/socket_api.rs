@@ -91,6 +91,7 @@ fn report() -> StatusReport {
         warnings: vec!["servo 1 warm".into()],
         experiment: None,
         prompt: None,
+        position: None,
     }
 }
 
@@ -132,6 +133,7 @@ fn prompt(id: &str, candidate: u64, evaluations: u64, budget: u64) -> Prompt {
             OperatorAction::Abort,
         ],
         wants_distance: false,
+        start_offset: None,
         seq: candidate + 1,
     }
 }

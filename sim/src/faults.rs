@@ -103,6 +103,25 @@ pub enum Fault {
         /// New temperature, °C.
         temperature_c: f64,
     },
+    /// The emulated motion capture loses sight of the robot's rigid body for `duration` from
+    /// now (its frames go on, the body untracked).
+    OccludeMocap {
+        /// How long.
+        duration: Duration,
+    },
+    /// The emulated motion capture sends each frame `latency` after its capture, for `duration`
+    /// from now (an overloaded Motive PC or network).
+    DelayMocap {
+        /// Capture to transmission.
+        latency: Duration,
+        /// How long.
+        duration: Duration,
+    },
+    /// The emulated motion capture sends no frame for `duration` from now.
+    DropMocap {
+        /// How long.
+        duration: Duration,
+    },
     /// Push the trunk: an impulse (N·s, world frame) at its centre of mass and an angular
     /// impulse (N·m·s), over the next physics step. Needs [`crate::world::PhysicsPlant`].
     PushTrunk {

@@ -11,6 +11,7 @@
 //! - [`bus`]: the Dynamixel bus: framing, broadcast and Status Return Level rules, reply timing;
 //! - [`line_device`]: the seam for serial devices on their own line (the MTi-30);
 //! - [`faults`]: fault injection;
+//! - [`mocap`]: an emulated OptiTrack Motive server (NatNet over loopback UDP);
 //! - [`robot`]: one simulated robot ([`robot::SimRobot`]) and its serial-port-like handles
 //!   ([`robot::SimPort`]).
 #![forbid(unsafe_code)]
@@ -21,6 +22,7 @@ pub mod clock;
 pub mod devices;
 pub mod faults;
 pub mod line_device;
+pub mod mocap;
 pub mod plant;
 pub mod robot;
 pub mod seed;
@@ -28,4 +30,4 @@ pub mod wire;
 pub mod world;
 
 pub use faults::{Fault, FaultError};
-pub use robot::{PortKind, SimConfig, SimPort, SimRobot};
+pub use robot::{MocapConditions, PortKind, SimConfig, SimPort, SimRobot};

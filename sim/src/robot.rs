@@ -148,6 +148,27 @@ struct Inner {
     /// Faults to inject at simulated times, earliest last (popped from the end).
     scheduled: Vec<(SimTime, u64, Fault)>,
     scheduled_seq: u64,
+    mocap: MocapFaults,
+}
+
+/// What the injected faults do to the emulated motion capture.
+#[derive(Debug, Clone, Copy, Default)]
+struct MocapFaults {
+    occluded_until: SimTime,
+    delayed_until: SimTime,
+    extra_latency: Duration,
+    silent_until: SimTime,
+}
+
+/// The emulated motion capture's conditions at one moment, by the injected faults.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct MocapConditions {
+    /// The rigid body is out of the cameras' sight.
+    pub occluded: bool,
+    /// Frames leave this long after their capture (on top of the server's own latency).
+    pub extra_latency: Duration,
+    /// No frame is sent.
+    pub silent: bool,
 }
 
 impl Inner {
@@ -220,7 +241,11 @@ impl Inner {
                     }
                 }
             }
-            Fault::Silence { .. } | Fault::StallImu { .. } => {}
+            Fault::Silence { .. }
+            | Fault::StallImu { .. }
+            | Fault::OccludeMocap { .. }
+            | Fault::DelayMocap { .. }
+            | Fault::DropMocap { .. } => {}
             Fault::JamActuator { .. } if !(simple || physics) => {
                 return Err(FaultError::UnsupportedByPlant("jam_actuator"))
             }
@@ -267,6 +292,12 @@ impl Inner {
                 device.inject_hardware_error(&mut Ctx { now, plant }, bits);
             }
             Fault::StallImu { duration } => g.imu.stalled_until = g.now.after(duration),
+            Fault::OccludeMocap { duration } => g.mocap.occluded_until = g.now.after(duration),
+            Fault::DelayMocap { latency, duration } => {
+                g.mocap.extra_latency = latency;
+                g.mocap.delayed_until = g.now.after(duration);
+            }
+            Fault::DropMocap { duration } => g.mocap.silent_until = g.now.after(duration),
             Fault::JamActuator { channel, jammed } => {
                 let any = g.plant.as_any_mut();
                 if let Some(p) = any.downcast_mut::<SimplePlant>() {
@@ -347,6 +378,7 @@ impl SimRobot {
             },
             scheduled: Vec::new(),
             scheduled_seq: 0,
+            mocap: MocapFaults::default(),
         };
         inner.bus.host_line().set_usb(config.servo_usb);
         Self {
@@ -410,6 +442,22 @@ impl SimRobot {
     /// Simulated time now.
     pub fn now(&self) -> SimTime {
         self.lock().now
+    }
+
+    /// The emulated motion capture's conditions now, by the injected faults
+    /// ([`Fault::OccludeMocap`], [`Fault::DelayMocap`], [`Fault::DropMocap`]).
+    pub fn mocap_conditions(&self) -> MocapConditions {
+        let g = self.lock();
+        let m = g.mocap;
+        MocapConditions {
+            occluded: g.now < m.occluded_until,
+            extra_latency: if g.now < m.delayed_until {
+                m.extra_latency
+            } else {
+                Duration::ZERO
+            },
+            silent: g.now < m.silent_until,
+        }
     }
 
     /// Advances simulated time to `t` (no-op if already past), running everything on the way.
@@ -486,6 +534,7 @@ impl SimRobot {
         g.bus.faults_mut().clear();
         g.scheduled.clear();
         g.imu.stalled_until = SimTime::ZERO;
+        g.mocap = MocapFaults::default();
     }
 }
 

@@ -295,6 +295,46 @@ pub fn format_status(r: &StatusReport) -> String {
         }
         None => s.push_str("imu:      none\n"),
     }
+    if let Some(p) = &r.position {
+        match &p.pose {
+            Some(pose) => {
+                let _ = write!(
+                    s,
+                    "position: x {:+.3} y {:+.3} z {:+.3} m, heading {:+.1}°",
+                    pose.position_m[0],
+                    pose.position_m[1],
+                    pose.position_m[2],
+                    pose.heading_rad().to_degrees()
+                );
+            }
+            None => s.push_str("position: none"),
+        }
+        let _ = write!(s, " ({})", state_name(&p.source));
+        if p.untracked_ms > 0.0 {
+            let _ = write!(s, ", untracked for {:.0} ms", p.untracked_ms);
+        }
+        s.push('\n');
+        if let Some(m) = &p.mocap {
+            let _ = writeln!(
+                s,
+                "mocap:    {}; {:.1} Hz, latency {}, {} frames, {} dropped, {} unreadable{}",
+                if m.connected {
+                    m.server.as_deref().unwrap_or("connected")
+                } else {
+                    "not connected"
+                },
+                m.frame_rate_hz,
+                m.latency_ms
+                    .map_or_else(|| "-".to_string(), |l| format!("{l:.1} ms")),
+                m.frames,
+                m.dropped_frames,
+                m.bad_messages,
+                m.last_error
+                    .as_deref()
+                    .map_or_else(String::new, |e| format!(" (last: {e})"))
+            );
+        }
+    }
     if let Some(lengths) = &r.actuator_lengths_mm {
         let shown: Vec<String> = lengths.iter().map(|l| format!("{l:.1}")).collect();
         let _ = writeln!(s, "actuators: [{}] mm", shown.join(", "));
@@ -361,6 +401,14 @@ pub fn format_status(r: &StatusReport) -> String {
             },
             actions.join(", ")
         );
+        if let Some(o) = &p.start_offset {
+            let _ = writeln!(
+                s,
+                "start:    now {:.3} m from the first start pose ({:+.3} m ahead, {:+.3} m right), \
+                 heading {:+.1}° off",
+                o.distance_m, o.forward_m, o.lateral_m, o.heading_deg
+            );
+        }
     }
     s
 }

@@ -719,6 +719,7 @@ mod tests {
             message: "the message".into(),
             actions: actions.to_vec(),
             wants_distance,
+            start_offset: None,
             seq: 4,
         }
     }

@@ -12,6 +12,7 @@ pub mod evolve_sim;
 pub mod gait;
 #[cfg(feature = "sim")]
 pub mod grid;
+pub mod mocap;
 pub mod report;
 pub mod scan;
 pub mod selftest;

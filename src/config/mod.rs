@@ -14,8 +14,10 @@
 //! the range and consistency checks of [`DaemonConfig::validate`].
 
 pub(crate) mod error;
+mod mocap;
 
 pub use error::{ConfigError, FieldProblem, LineCol};
+pub use mocap::{MocapConfig, MocapTransport, RigidBodySelector, UpAxis, NATNET_MULTICAST_GROUP};
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -61,6 +63,8 @@ pub struct DaemonConfig {
     pub servo_settings: ServoSettings,
     /// Files and sockets.
     pub paths: PathsConfig,
+    /// Motion capture (off by default).
+    pub mocap: MocapConfig,
 }
 
 /// The Dynamixel bus (one FTDI adapter: 12 servos and the actuator board).
@@ -355,6 +359,7 @@ impl Default for DaemonConfig {
                 socket: PathBuf::from("/run/dyret/dyret.sock"),
                 calibration_file: PathBuf::from("/etc/dyret/calibration.json"),
             },
+            mocap: MocapConfig::default(),
         }
     }
 }
@@ -445,6 +450,7 @@ impl DaemonConfig {
         self.validate_limits(&mut p);
         self.validate_servo_settings(&mut p);
         self.validate_paths(&mut p);
+        self.mocap.validate(&mut p);
         p.finish()
     }
 

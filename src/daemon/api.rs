@@ -322,6 +322,29 @@ pub struct StatusReport {
     /// The prompt waiting for the operator, if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub prompt: Option<Prompt>,
+    /// Where the trunk is, by the position source (simulator ground truth, motion capture).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position: Option<PositionStatus>,
+}
+
+/// The position source's view of the trunk, in the status.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PositionStatus {
+    /// Which source.
+    pub source: crate::position::PositionSourceKind,
+    /// The latest pose (world frame, z up).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose: Option<crate::supervisor::sample::BodyPose>,
+    /// Its heading (the trunk's forward from the world's +x, counter-clockwise), degrees.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading_deg: Option<f64>,
+    /// Its age, ms.
+    pub age_ms: f64,
+    /// How long the body has been untracked, ms.
+    pub untracked_ms: f64,
+    /// Motion capture's health, with motion capture.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mocap: Option<crate::mocap::MocapHealth>,
 }
 
 pub use super::fault::FaultKind;
@@ -365,6 +388,45 @@ pub struct Prompt {
     pub actions: Vec<OperatorAction>,
     /// Whether the answer must carry `distance_m` (operator as position source).
     pub wants_distance: bool,
+    /// At a reset prompt with motion capture: where the robot stands from the experiment's
+    /// first start pose (`status` recomputes it while the prompt waits).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_offset: Option<StartOffset>,
+}
+
+/// Where the robot stands from the reference start pose (the experiment's first), by motion
+/// capture: what the operator corrects before `continue`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StartOffset {
+    /// Straight-line distance on the floor, m.
+    pub distance_m: f64,
+    /// Ahead of the reference (along its heading), m.
+    pub forward_m: f64,
+    /// To its right, m.
+    pub lateral_m: f64,
+    /// Heading minus the reference's (counter-clockwise positive), degrees.
+    pub heading_deg: f64,
+}
+
+impl StartOffset {
+    /// From `reference` to `now`.
+    #[must_use]
+    pub fn between(
+        reference: &crate::supervisor::sample::BodyPose,
+        now: &crate::supervisor::sample::BodyPose,
+    ) -> Self {
+        let (forward_m, lateral_m) =
+            crate::supervisor::SampleRecord::forward_lateral(reference, now);
+        let turn = (now.heading_rad() - reference.heading_rad() + std::f64::consts::PI)
+            .rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        Self {
+            distance_m: forward_m.hypot(lateral_m),
+            forward_m,
+            lateral_m,
+            heading_deg: turn.to_degrees(),
+        }
+    }
 }
 
 /// Something that happened. The JSON tag is `event`.

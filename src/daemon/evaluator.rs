@@ -31,7 +31,6 @@ use super::control_loop::{send_command, Command, CommandSender, ControlLoop, Env
 use crate::gait::{Complexity, Gait};
 use crate::supervisor::{
     EvalFault, EvalSpec, EvaluationKey, EvaluationOutcome, Evaluator, ExperimentConfig,
-    PositionSource,
 };
 use crate::transport::Transport;
 
@@ -250,7 +249,7 @@ impl EvaluationSettings {
         Ok(Self {
             complexity,
             morphology: config.morphology,
-            stop_at_distance: config.position_source == PositionSource::SimGroundTruth,
+            stop_at_distance: config.position_source.per_sample(),
             label: config.id.clone(),
         })
     }

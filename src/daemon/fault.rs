@@ -25,6 +25,8 @@ pub enum FaultKind {
     Fall,
     /// An actuator did not move.
     StuckActuator,
+    /// The position source (motion capture) lost the body or lags.
+    Position,
     /// Anything else.
     Other,
 }
@@ -94,6 +96,21 @@ pub enum Fault {
         /// Actuator channel 0–7.
         channel: u8,
     },
+    /// The position source lost the trunk (untracked, or no frame) for too long during an
+    /// evaluation.
+    PositionLost {
+        /// How long, ms (infinite: never seen).
+        lost_ms: f64,
+        /// The limit, ms.
+        limit_ms: f64,
+    },
+    /// The position source's pose is older than allowed during an evaluation.
+    PositionLate {
+        /// Its age, ms.
+        latency_ms: f64,
+        /// The limit, ms.
+        limit_ms: f64,
+    },
     /// Anything else.
     Other {
         /// What.
@@ -112,6 +129,7 @@ impl Fault {
             Fault::ImuStale { .. } => FaultKind::ImuStale,
             Fault::Fall { .. } => FaultKind::Fall,
             Fault::StuckActuator { .. } => FaultKind::StuckActuator,
+            Fault::PositionLost { .. } | Fault::PositionLate { .. } => FaultKind::Position,
             Fault::Other { .. } => FaultKind::Other,
         }
     }
@@ -134,6 +152,11 @@ impl Fault {
             },
             Fault::ImuStale { .. } => EvalFault::ImuStale,
             Fault::StuckActuator { channel } => EvalFault::StuckActuator { actuator: *channel },
+            Fault::PositionLost { .. } | Fault::PositionLate { .. } => {
+                EvalFault::PositionUnavailable {
+                    reason: self.to_string(),
+                }
+            }
             Fault::HardwareAlert { .. } => EvalFault::Other {
                 detail: format!("hardware alert: {self}"),
             },
@@ -180,6 +203,21 @@ impl std::fmt::Display for Fault {
                 tilt_deg,
                 limit_deg,
             } => write!(f, "trunk tilted {tilt_deg:.1}° (limit {limit_deg}°)"),
+            Fault::PositionLost { lost_ms, limit_ms } if lost_ms.is_infinite() => write!(
+                f,
+                "no position from the position source (the body must be tracked within {limit_ms:.0} ms)"
+            ),
+            Fault::PositionLost { lost_ms, limit_ms } => write!(
+                f,
+                "position lost: the trunk untracked for {lost_ms:.0} ms (limit {limit_ms:.0} ms)"
+            ),
+            Fault::PositionLate {
+                latency_ms,
+                limit_ms,
+            } => write!(
+                f,
+                "position late: the latest pose is {latency_ms:.0} ms old (limit {limit_ms:.0} ms)"
+            ),
             Fault::StuckActuator { channel } => {
                 let name =
                     dyret_firmware_protocol::control_table::actuator_board::Channel::from_index(

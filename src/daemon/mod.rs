@@ -23,6 +23,8 @@ pub mod safety;
 pub mod selftest;
 pub mod service;
 #[cfg(feature = "sim")]
+pub mod sim_mocap;
+#[cfg(feature = "sim")]
 pub mod sim_platform;
 pub mod socket;
 pub mod startup;

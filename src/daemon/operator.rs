@@ -19,7 +19,8 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 
 use tokio::sync::broadcast;
 
-use super::api::{ApiError, ErrorKind, Event, Prompt, PromptKind};
+use super::api::{ApiError, ErrorKind, Event, Prompt, PromptKind, StartOffset};
+use crate::supervisor::sample::BodyPose;
 use crate::supervisor::{Context, Operator, OperatorAction, Verdict};
 
 use OperatorAction as A;
@@ -56,7 +57,12 @@ struct State {
     last_seq: u64,
     answer: Option<(OperatorAction, Option<f64>)>,
     cancelled: bool,
+    /// The experiment's first start pose (motion capture), the reference of the later ones.
+    reference: Option<BodyPose>,
 }
+
+/// Reads where the trunk is now, by motion capture (none: no tracked pose).
+pub type PositionProbe = Arc<dyn Fn() -> Option<BodyPose> + Send + Sync>;
 
 #[derive(Debug, Default)]
 struct Shared {
@@ -65,10 +71,20 @@ struct Shared {
 }
 
 /// The operator of a daemon-run experiment; see the module documentation.
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub struct SocketOperator {
     shared: Arc<Shared>,
     events: broadcast::Sender<Event>,
+    position: Option<PositionProbe>,
+}
+
+impl std::fmt::Debug for SocketOperator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SocketOperator")
+            .field("shared", &self.shared)
+            .field("position", &self.position.is_some())
+            .finish_non_exhaustive()
+    }
 }
 
 impl SocketOperator {
@@ -77,7 +93,24 @@ impl SocketOperator {
         Self {
             shared: Arc::default(),
             events,
+            position: None,
         }
+    }
+
+    /// With motion capture: each reset prompt says where the robot stands from the
+    /// experiment's first start pose (the pose when its first reset was answered `continue`).
+    #[must_use]
+    pub fn with_position(mut self, probe: PositionProbe) -> Self {
+        self.position = Some(probe);
+        self
+    }
+
+    /// Where the robot stands now from the reference start pose (with motion capture, once
+    /// the first reset was answered).
+    pub fn start_offset(&self) -> Option<StartOffset> {
+        let now = (self.position.as_ref()?)()?;
+        let reference = self.lock().reference?;
+        Some(StartOffset::between(&reference, &now))
     }
 
     fn lock(&self) -> MutexGuard<'_, State> {
@@ -223,6 +256,7 @@ impl SocketOperator {
             message,
             actions: actions.to_vec(),
             wants_distance: false,
+            start_offset: None,
             // Numbered by `ask`.
             seq: 0,
         }
@@ -236,8 +270,32 @@ impl Operator for SocketOperator {
              evaluations), then continue.",
             ctx.id, ctx.generation, ctx.evaluations, ctx.budget
         );
-        let prompt = Self::prompt(ctx, PromptKind::Reset, message, PROMPT_ACTIONS);
-        self.ask(prompt).map_or(A::Abort, |(a, _)| a)
+        let mut prompt = Self::prompt(ctx, PromptKind::Reset, message, PROMPT_ACTIONS);
+        if let Some(probe) = &self.position {
+            prompt.start_offset = self.start_offset();
+            let note = match (prompt.start_offset, probe()) {
+                (Some(o), _) => format!(
+                    " Motion capture: the robot stands {:.3} m from the first start pose \
+                     ({:+.3} m ahead, {:+.3} m right), heading {:+.1}° off.",
+                    o.distance_m, o.forward_m, o.lateral_m, o.heading_deg
+                ),
+                (None, Some(_)) => " Motion capture: where the robot stands when you continue \
+                                    becomes the start pose the later resets are measured from."
+                    .to_string(),
+                (None, None) => " Motion capture does not see the robot.".to_string(),
+            };
+            prompt.message.push_str(&note);
+        }
+        let answer = self.ask(prompt).map_or(A::Abort, |(a, _)| a);
+        if answer == A::Continue {
+            if let Some(probe) = &self.position {
+                let mut state = self.lock();
+                if state.reference.is_none() {
+                    state.reference = probe();
+                }
+            }
+        }
+        answer
     }
 
     fn after_evaluation(&mut self, ctx: &Context, verdict: Verdict<'_>) -> OperatorAction {

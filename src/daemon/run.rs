@@ -9,9 +9,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use super::api::{LoopTiming, RobotState, StatusReport};
-use super::control_loop::{
-    rest_pose_rad, Command, ControlLoop, GroundTruth, LoopClock, Shared, WorldReset,
-};
+use super::control_loop::{rest_pose_rad, Command, ControlLoop, LoopClock, Shared, WorldReset};
 use super::service::DaemonService;
 use super::startup::{self, StartupError, StartupOptions};
 use crate::config::{DaemonConfig, ImuBaud};
@@ -36,6 +34,9 @@ pub enum DaemonError {
     /// The loop thread died during start-up.
     #[error("the control loop thread ended during start-up")]
     Thread,
+    /// The motion capture client's sockets could not be opened.
+    #[error("{0}")]
+    Mocap(#[from] crate::mocap::MocapError),
 }
 
 /// The process's signal flags (registered with signal-hook by `dyret daemon`; any flags in
@@ -104,6 +105,7 @@ fn initial_status(backend: &str, rate_hz: u32) -> StatusReport {
         warnings: Vec::new(),
         experiment: None,
         prompt: None,
+        position: None,
     }
 }
 
@@ -172,8 +174,8 @@ pub struct LoopParts {
     pub events: tokio::sync::broadcast::Sender<super::api::Event>,
     /// The loop's commands.
     pub commands: super::control_loop::CommandReceiver,
-    /// The trunk's ground truth, on the simulator.
-    pub truth: Option<GroundTruth>,
+    /// Where the trunk is: the simulator's ground truth, motion capture, or none.
+    pub position: Option<Box<dyn crate::position::PositionSource>>,
     /// Puts the robot at a pose, on the simulator.
     pub world_reset: Option<WorldReset>,
 }
@@ -213,7 +215,7 @@ pub fn start_loop<S: Transport, I: Transport>(
         shared,
         events,
         commands,
-        truth,
+        position,
         world_reset,
     } = parts;
     let mut options = options_of(&config);
@@ -281,7 +283,7 @@ pub fn start_loop<S: Transport, I: Transport>(
         shared,
         events,
         commands,
-        truth,
+        position,
     )
     .with_world_reset(world_reset))
 }
@@ -427,12 +429,19 @@ impl Daemon {
             commands,
             service,
         } = p;
+        // Motion capture when configured: the client connects (and reconnects) as the loop
+        // polls it; Motive may start after the daemon.
+        let position: Option<Box<dyn crate::position::PositionSource>> = if config.mocap.enabled {
+            Some(Box::new(crate::mocap::MocapSource::open(&config.mocap)?))
+        } else {
+            None
+        };
         let loop_parts = LoopParts {
             backend: "hardware",
             shared: shared.clone(),
             events,
             commands,
-            truth: None,
+            position,
             world_reset: None,
         };
         let thread = std::thread::Builder::new()

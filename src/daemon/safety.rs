@@ -32,7 +32,7 @@ pub enum Finding {
     Fault(Fault),
 }
 
-const KINDS: usize = 8;
+const KINDS: usize = 9;
 
 fn slot(kind: FaultKind) -> usize {
     match kind {
@@ -44,6 +44,7 @@ fn slot(kind: FaultKind) -> usize {
         FaultKind::Fall => 5,
         FaultKind::StuckActuator => 6,
         FaultKind::Other => 7,
+        FaultKind::Position => 8,
     }
 }
 

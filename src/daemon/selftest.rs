@@ -786,7 +786,7 @@ pub(super) fn selftest_parts(
         shared,
         events,
         commands,
-        truth: None,
+        position: None,
         world_reset: None,
     };
     (parts, rx, tx)

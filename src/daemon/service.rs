@@ -24,6 +24,7 @@ use super::control_loop::{Command, CommandSender, Shared};
 use super::evaluator::DaemonEvaluator;
 use super::operator::{action_name, SocketOperator};
 use crate::gait::{Complexity, Gait};
+use crate::position::PositionSourceKind;
 use crate::supervisor::journal::Stage;
 use crate::supervisor::{
     list_experiments, show_experiment, Entry, ExperimentConfig, ExperimentView, OperatorAction,
@@ -164,10 +165,21 @@ impl DaemonService {
             .lock()
             .map_err(|_| ApiError::new(ErrorKind::Failed, "status unavailable"))?
             .clone();
+        let source = status.position.as_ref().map(|p| p.source);
         match config.position_source {
             PositionSource::SimGroundTruth if status.backend != "sim" => {
                 return Err(bad(
-                    "position_source sim_ground_truth needs the simulated robot; on the robot use                      operator"
+                    "position_source sim_ground_truth needs the simulated robot; on the robot use \
+                     motion_capture (with [mocap]) or operator"
+                        .into(),
+                ))
+            }
+            PositionSource::SimGroundTruth
+                if source != Some(PositionSourceKind::SimGroundTruth) =>
+            {
+                return Err(bad(
+                    "position_source sim_ground_truth: this simulated daemon's position source is \
+                     motion capture ([mocap] enabled); use motion_capture"
                         .into(),
                 ))
             }
@@ -178,9 +190,10 @@ impl DaemonService {
                         .into(),
                 ))
             }
-            PositionSource::MotionCapture => {
+            PositionSource::MotionCapture if source != Some(PositionSourceKind::MotionCapture) => {
                 return Err(bad(
-                    "position_source motion_capture: no motion capture system is attached to                      this daemon"
+                    "position_source motion_capture: this daemon has no motion capture (set \
+                     [mocap] enabled = true in its configuration, see docs/mocap.md)"
                         .into(),
                 ))
             }
@@ -242,6 +255,20 @@ impl DaemonService {
         let mut evaluator = DaemonEvaluator::new(self.commands.clone(), &config, stopping.clone())
             .map_err(|e| bad(e.to_string()))?;
         let operator = SocketOperator::new(self.events.clone());
+        let operator = match source {
+            // The reset prompts say where the robot stands from the first start pose.
+            Some(PositionSourceKind::MotionCapture) => {
+                let shared = self.shared.clone();
+                operator.with_position(Arc::new(move || {
+                    let s = shared.status.lock().ok()?;
+                    s.position
+                        .as_ref()
+                        .filter(|p| p.untracked_ms < 500.0)
+                        .and_then(|p| p.pose)
+                }))
+            }
+            _ => operator,
+        };
         supervisor.set_observer(observer(self.events.clone(), view.clone()));
         let ended = Arc::new(AtomicBool::new(false));
         let thread = {
@@ -336,6 +363,10 @@ impl Service for DaemonService {
                     if !r.ended.load(Ordering::SeqCst) {
                         s.experiment = r.view.lock().ok().map(|v| v.clone());
                         s.prompt = r.operator.pending();
+                        if let Some(p) = s.prompt.as_mut().filter(|p| p.start_offset.is_some()) {
+                            // Live, while the operator moves the robot.
+                            p.start_offset = r.operator.start_offset();
+                        }
                     }
                 }
                 Ok(Response::Status(Box::new(s)))

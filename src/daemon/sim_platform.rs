@@ -7,20 +7,21 @@
 use std::sync::mpsc::sync_channel;
 
 use dyret_sim::devices::mti::{MtiConfig, MtiHandle, MtiNoise};
+use dyret_sim::mocap::MotiveConfig;
 use dyret_sim::world::{PhysicsPlant, StartPose, WorldConfig};
 use dyret_sim::{SimConfig, SimPort, SimRobot};
 
-use super::control_loop::{
-    rest_pose_rad, ControlLoop, GroundTruth, LoopClock, ResetFor, SimSpeed, WorldReset,
-};
+use super::control_loop::{rest_pose_rad, ControlLoop, LoopClock, ResetFor, SimSpeed, WorldReset};
 pub use super::evaluation_faults::{EvaluationFaults, FaultPlan};
 use super::run::{
     imu_options, imu_problem, open_mti, parts, run_when_started, start_loop, Daemon, DaemonError,
     LoopParts, Parts, Signals,
 };
+use super::sim_mocap::LockstepMocap;
 use super::startup::StartupError;
 use crate::config::DaemonConfig;
 use crate::dynamixel::{BusConfig, DynamixelBus};
+use crate::position::{GroundTruthSource, PositionSource};
 use crate::robot::Calibration;
 use crate::supervisor::sample::BodyPose;
 
@@ -49,17 +50,17 @@ pub fn build_sim_robot(world: WorldConfig) -> Result<(SimRobot, MtiHandle), Stri
     Ok(SimRobot::dyret_with_mti(plant, SimConfig::default(), mti))
 }
 
-/// The trunk's pose by the ground truth of `robot`'s physics world.
-pub fn ground_truth_of(robot: &SimRobot) -> GroundTruth {
+/// The trunk's pose by the ground truth of `robot`'s physics world, as a position source.
+pub fn ground_truth_of(robot: &SimRobot) -> Box<dyn PositionSource> {
     let robot = robot.clone();
-    Box::new(move || {
+    Box::new(GroundTruthSource::new(move || {
         robot
             .with_plant_as::<PhysicsPlant, _>(|p| p.ground_truth())
             .map(|g| BodyPose {
                 position_m: g.position_m,
                 orientation: g.orientation,
             })
-    })
+    }))
 }
 
 /// What a person resetting `robot` does: the world rebuilt at the pose, upright on the ground;
@@ -169,12 +170,22 @@ impl Daemon {
         } = parts("sim", &config, signals.into());
         let (ready_tx, ready) = sync_channel(1);
         let r = robot.clone();
+        // Motion capture when configured (the emulated Motive server, in lockstep), else the
+        // physics world's ground truth.
+        let position: Box<dyn PositionSource> = if config.mocap.enabled {
+            Box::new(
+                LockstepMocap::start(&robot, &config.mocap, MotiveConfig::default())
+                    .map_err(DaemonError::Sim)?,
+            )
+        } else {
+            ground_truth_of(&robot)
+        };
         let loop_parts = LoopParts {
             backend: "sim",
             shared: shared.clone(),
             events,
             commands,
-            truth: Some(ground_truth_of(&robot)),
+            position: Some(position),
             world_reset: Some(world_reset_of(&robot, planned.clone())),
         };
         let thread = std::thread::Builder::new()

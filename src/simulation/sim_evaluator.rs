@@ -131,7 +131,7 @@ impl SimEvaluator {
             shared: loop_shared("sim", &robot_config, Signals::default()),
             events,
             commands,
-            truth: Some(ground_truth_of(&robot)),
+            position: Some(ground_truth_of(&robot)),
             world_reset: Some(world_reset_of(&robot, EvaluationFaults::default())),
         };
         let control = start_sim_loop(

@@ -42,8 +42,19 @@ pub enum PositionSource {
     /// ([`Operator::distance_walked_m`](super::Operator::distance_walked_m)). The control loop
     /// cannot see the distance, so only the timeout ends an evaluation.
     Operator,
-    /// A motion capture system behind the [`MotionCapture`](super::MotionCapture) trait.
+    /// Motion capture (the daemon's `[mocap]`): the trunk's pose per sample, in the samples'
+    /// `forward_m`, as with the ground truth.
     MotionCapture,
+}
+
+impl PositionSource {
+    /// Whether the control loop sees the position every tick (ground truth, motion capture):
+    /// then the samples carry it, the distance is scored from them and a walk ends at the
+    /// distance.
+    #[must_use]
+    pub fn per_sample(self) -> bool {
+        matches!(self, Self::SimGroundTruth | Self::MotionCapture)
+    }
 }
 
 /// What happens when an evaluation faults (overheating, lost communication, a stuck actuator…).

@@ -33,8 +33,8 @@ pub use fault::EvalFault;
 pub use journal::{Durability, Entry, EvaluationRecord, SampleRecord, Summary, SummaryMember};
 pub use listing::{list_experiments, show_experiment, ExperimentListing};
 pub use roles::{
-    AutomaticOperator, Context, EvaluationKey, EvaluationOutcome, Evaluator, MotionCapture,
-    Operator, OperatorAction, Verdict,
+    AutomaticOperator, Context, EvaluationKey, EvaluationOutcome, Evaluator, Operator,
+    OperatorAction, Verdict,
 };
 pub use run::{ExperimentView, Observer, Supervisor};
 pub use state::evaluation_order;

@@ -1,6 +1,5 @@
 //! Who the supervisor works with: the [`Evaluator`] that runs evaluations on the robot (or the
-//! simulator), the [`Operator`] at the prompts, an optional [`MotionCapture`], and what they are
-//! told and answer.
+//! simulator), the [`Operator`] at the prompts, and what they are told and answer.
 
 use serde::{Deserialize, Serialize};
 
@@ -120,14 +119,6 @@ pub trait Evaluator {
     fn rehome_actuators(&mut self) -> Result<(), EvalFault> {
         Ok(())
     }
-}
-
-/// A motion capture system measuring the forward displacement of an evaluation.
-pub trait MotionCapture {
-    /// Marks the start position (called just before the evaluation).
-    fn start(&mut self) -> Result<(), EvalFault>;
-    /// Forward displacement since [`MotionCapture::start`], in metres.
-    fn forward_displacement_m(&mut self) -> Result<f64, EvalFault>;
 }
 
 /// What a prompt is about.

@@ -285,16 +285,6 @@ impl Supervisor {
         evaluator: &mut dyn Evaluator,
         operator: &mut dyn Operator,
     ) -> Result<RunEnd, SupervisorError> {
-        self.run_with(evaluator, operator, None)
-    }
-
-    /// [`Supervisor::run`] with a motion capture system (for [`PositionSource::MotionCapture`]).
-    pub fn run_with<'m>(
-        &mut self,
-        evaluator: &mut dyn Evaluator,
-        operator: &mut dyn Operator,
-        mut motion_capture: Option<&mut (dyn MotionCapture + 'm)>,
-    ) -> Result<RunEnd, SupervisorError> {
         if self.state.status == Status::Finished {
             let summary = self.state.summary();
             if !self.dir.summary().exists() {
@@ -413,16 +403,7 @@ impl Supervisor {
             })?;
             prepared = false;
             let t = Instant::now();
-            let mut outcome = match self.state.config.position_source {
-                PositionSource::MotionCapture => match motion_capture.as_deref_mut() {
-                    Some(m) => m.start(),
-                    None => Err(EvalFault::PositionUnavailable {
-                        reason: "no motion capture system attached".into(),
-                    }),
-                },
-                _ => Ok(()),
-            }
-            .and_then(|()| evaluator.evaluate(&candidate.genotype, &spec));
+            let mut outcome = evaluator.evaluate(&candidate.genotype, &spec);
             timings.evaluate_s = t.elapsed().as_secs_f64();
             if outcome == Err(EvalFault::Fell) && self.state.config.retry.fall == FallPolicy::Score
             {
@@ -440,14 +421,7 @@ impl Supervisor {
                     fault,
                     samples_file: None,
                 },
-                Ok(out) => self.score(
-                    attempt,
-                    &candidate,
-                    out,
-                    timings,
-                    operator,
-                    motion_capture.as_deref_mut(),
-                )?,
+                Ok(out) => self.score(attempt, &candidate, out, timings, operator)?,
             };
             self.log(entry)?;
         }
@@ -576,14 +550,13 @@ impl Supervisor {
     }
 
     /// Scores a completed evaluation into a result entry or a fault entry.
-    fn score<'m>(
+    fn score(
         &mut self,
         attempt: u64,
         candidate: &Candidate,
         out: EvaluationOutcome,
         timings: Timings,
         operator: &mut dyn Operator,
-        motion_capture: Option<&mut (dyn MotionCapture + 'm)>,
     ) -> Result<Entry, SupervisorError> {
         let samples_file = ExperimentDir::samples_name(attempt);
         write_samples(
@@ -609,11 +582,11 @@ impl Supervisor {
             0.0
         } else {
             let measured = match self.state.config.position_source {
-                PositionSource::SimGroundTruth => {
+                source @ (PositionSource::SimGroundTruth | PositionSource::MotionCapture) => {
                     match (out.samples.first(), out.samples.last()) {
                         (Some(a), Some(b)) => match (a.forward_m, b.forward_m) {
                             (Some(a), Some(b)) => Ok(b - a),
-                            _ => Err("samples carry no ground-truth position".to_string()),
+                            _ => Err(format!("samples carry no position ({source:?})")),
                         },
                         _ => Ok(0.0), // too few samples: the fitness reports it
                     }
@@ -621,10 +594,6 @@ impl Supervisor {
                 PositionSource::Operator => operator
                     .distance_walked_m(&self.context())
                     .ok_or_else(|| "the operator entered no distance".to_string()),
-                PositionSource::MotionCapture => match motion_capture {
-                    Some(m) => m.forward_displacement_m().map_err(|e| e.to_string()),
-                    None => Err("no motion capture system attached".to_string()),
-                },
             };
             match measured {
                 Ok(d) if d.is_finite() => d,
@@ -636,7 +605,7 @@ impl Supervisor {
                 Err(reason) => return Ok(fault(EvalFault::PositionUnavailable { reason })),
             }
         };
-        let per_sample = self.state.config.position_source == PositionSource::SimGroundTruth;
+        let per_sample = self.state.config.position_source.per_sample();
         let duration = t1 - t0;
         let samples: Vec<Sample> = out
             .samples

@@ -653,16 +653,7 @@ fn morphology_generations_are_ordered_by_leg_length_alternating() {
 }
 
 #[test]
-fn operator_entered_distance_and_motion_capture_give_the_speed() {
-    struct Mocap(f64);
-    impl MotionCapture for Mocap {
-        fn start(&mut self) -> Result<(), EvalFault> {
-            Ok(())
-        }
-        fn forward_displacement_m(&mut self) -> Result<f64, EvalFault> {
-            Ok(self.0)
-        }
-    }
+fn operator_entered_distance_and_per_sample_positions_give_the_speed() {
     let tmp = tempfile::tempdir().unwrap();
     let duration_s = 19.0 * fake::SAMPLE_PERIOD_S;
     let first_result = |dir: &Path| {
@@ -705,13 +696,21 @@ fn operator_entered_distance_and_motion_capture_give_the_speed() {
         }
     )));
 
-    let mut cfg = config("mocap", 8, 1);
-    cfg.position_source = PositionSource::MotionCapture;
-    let mut sup = Supervisor::create(tmp.path(), cfg).unwrap();
-    let mut mocap = Mocap(0.3);
-    sup.run_with(&mut ZdtEvaluator::default(), &mut auto(), Some(&mut mocap))
-        .unwrap();
-    assert_eq!(first_result(sup.dir()).raw.distance_m, 0.3);
+    // Motion capture's positions are in the samples, as the ground truth's: the same
+    // distance from the same samples.
+    let mut distances = Vec::new();
+    for (id, source) in [
+        ("truth", PositionSource::SimGroundTruth),
+        ("mocap", PositionSource::MotionCapture),
+    ] {
+        let mut cfg = config(id, 8, 1);
+        cfg.position_source = source;
+        let mut sup = Supervisor::create(tmp.path(), cfg).unwrap();
+        sup.run(&mut ZdtEvaluator::default(), &mut auto()).unwrap();
+        distances.push(first_result(sup.dir()).raw.distance_m);
+    }
+    assert!(distances[0] != 0.0);
+    assert_eq!(distances[0], distances[1]);
 }
 
 #[test]

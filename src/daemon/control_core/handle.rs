@@ -41,7 +41,7 @@ impl ControlCore {
                 if let Some(r) = self.hardware_alert() {
                     return Self::refuse(ErrorKind::NotAllowed, r);
                 }
-                self.end_walk("stop", io);
+                self.end_walk("stop");
                 let rest = matches!(command, Command::Rest);
                 self.safety.clear(FaultKind::Fall);
                 if matches!(self.mode, Mode::Estopped) {
@@ -76,7 +76,7 @@ impl ControlCore {
                 Ok(now)
             }
             Command::Torque(false) => {
-                self.end_walk("torque off", io);
+                self.end_walk("torque off");
                 self.torque(false, io);
                 let next = if matches!(self.mode, Mode::CoolingDown | Mode::Estopped) {
                     // Torque is already off; keep the latch or the cool-down.
@@ -130,7 +130,7 @@ impl ControlCore {
             }
             Command::Stop => {
                 let had_job = self.job.is_some();
-                if self.end_walk("stop", io).is_some() || had_job {
+                if self.end_walk("stop").is_some() || had_job {
                     self.hold_rad = io.last_goal_rad();
                     self.set_mode(Mode::Holding, "stop");
                 }
@@ -276,7 +276,7 @@ impl ControlCore {
                     let _ = done.try_send(Err(EvalFault::EStop));
                     return Ok(now);
                 }
-                self.end_walk("cool-down", io);
+                self.end_walk("cool-down");
                 if !matches!(self.mode, Mode::CoolingDown) {
                     self.torque(false, io);
                     self.set_mode(Mode::CoolingDown, "cool-down (operator)");
@@ -288,7 +288,7 @@ impl ControlCore {
                 Ok(now)
             }
             Command::RestartServos { done } => {
-                self.end_walk("restart servos", io);
+                self.end_walk("restart servos");
                 if matches!(self.mode, Mode::Estopped) {
                     let _ = done.try_send(Err(EvalFault::EStop));
                     return Ok(now);
@@ -357,7 +357,7 @@ impl ControlCore {
             ));
         }
         // Torque off everywhere first: the rebooted servos come back with torque off.
-        self.end_walk("reboot", io);
+        self.end_walk("reboot");
         self.torque(false, io);
         let s = self.config.servo_settings.clone();
         for &i in &alerting {

@@ -17,7 +17,7 @@
 //!    [`ControlCore::take_status_changed`] says so, publishes [`ControlCore::status_report`].
 //!
 //! Every other effect on the devices or the platform (torque, Profile Velocity, the Bus
-//! Watchdog, reboots, the actuator board, the simulator's world reset and ground truth) goes
+//! Watchdog, reboots, the actuator board, the simulator's world reset) goes
 //! through the [`RobotPort`] it is handed with each call — so the core is the same code on the
 //! robot, in simulation and in its unit tests, where the port is a recording fake.
 //!
@@ -47,13 +47,13 @@ pub mod port;
 mod tests;
 
 pub use commands::{Command, EvaluationDone, EvaluationEnd, JobDone};
-pub use port::{GroundTruth, LoopPort, ResetFor, RobotPort, WorldReset};
+pub use port::{LoopPort, ResetFor, RobotPort, WorldReset};
 
 use std::time::Duration;
 
 use super::api::{
-    ApiError, ErrorKind, Event, FaultKind, ImuStatus, LoopTiming, RobotState, ServoStatus,
-    StatusReport, WalkStatus,
+    ApiError, ErrorKind, Event, FaultKind, ImuStatus, LoopTiming, PositionStatus, RobotState,
+    ServoStatus, StatusReport, WalkStatus,
 };
 use super::fault::Fault;
 use super::safety::{Finding, Safety};
@@ -61,6 +61,7 @@ use crate::actuators::ChannelSet;
 use crate::config::DaemonConfig;
 use crate::control::Sensed;
 use crate::gait::{Complexity, Gait, JointTargets};
+use crate::position::{PositionFix, PositionSourceKind};
 use crate::robot::{Calibration, Joint, JOINT_COUNT};
 use crate::supervisor::sample::BodyPose;
 use crate::supervisor::{EvalFault, SampleRecord};
@@ -147,6 +148,15 @@ fn ticks_to_s(period: Duration, ticks: u64) -> f64 {
     Duration::from_nanos(u64::try_from(ns).unwrap_or(u64::MAX)).as_secs_f64()
 }
 
+/// Seconds as milliseconds for the status (JSON has no infinity: never seen is −1).
+fn finite_ms(s: f64) -> f64 {
+    if s.is_finite() {
+        s * 1e3
+    } else {
+        -1.0
+    }
+}
+
 /// Whether every joint of `present` is within 0.05 rad of `goal` (arrived at a pose).
 pub(crate) fn near(present: &[f64; JOINT_COUNT], goal: &[f64; JOINT_COUNT]) -> bool {
     present.iter().zip(goal).all(|(q, g)| (q - g).abs() < 0.05)
@@ -195,6 +205,8 @@ pub struct ControlCore {
     estops_confirmed: Vec<u64>,
     /// The status changed (a mode or its reason) since the driver last published it.
     status_changed: bool,
+    /// The position source's fix of this tick, if the platform has a source.
+    position: Option<PositionFix>,
 }
 
 impl ControlCore {
@@ -233,6 +245,7 @@ impl ControlCore {
             events: Vec::new(),
             estops_confirmed: Vec::new(),
             status_changed: true,
+            position: None,
         }
     }
 
@@ -259,6 +272,69 @@ impl ControlCore {
     /// Where the driver puts the tick's Sync Read and IMU samples before [`step`](Self::step).
     pub fn sensed_mut(&mut self) -> &mut Sensed {
         &mut self.sensed
+    }
+
+    /// The position source's fix of this tick (the driver polls the source after the tick's
+    /// clock, before its commands); `None` where the platform has no position source.
+    pub fn set_position(&mut self, fix: Option<PositionFix>) {
+        self.position = fix;
+    }
+
+    /// The trunk's pose by this tick's position fix.
+    fn position_pose(&self) -> Option<BodyPose> {
+        self.position.and_then(|f| f.pose)
+    }
+
+    /// During an evaluation's walk that ends at a distance (its position source matters): a
+    /// fix too old or a body untracked too long is a position fault; a motion-captured trunk
+    /// near the geofence's edge ends the walk where it stands.
+    fn check_position(&mut self, io: &mut dyn RobotPort) {
+        let Mode::Walking(w) = &self.mode else {
+            return;
+        };
+        let measured = w.eval.as_ref().is_some_and(|e| e.distance_m.is_some());
+        if !measured || w.t0_tick.is_none() {
+            return;
+        }
+        let m = &self.config.mocap;
+        let fault = match self.position {
+            None => Some(Fault::PositionLost {
+                lost_ms: f64::INFINITY,
+                limit_ms: m.max_dropout_ms,
+            }),
+            Some(f) if f.untracked_s * 1e3 > m.max_dropout_ms || f.pose.is_none() => {
+                Some(Fault::PositionLost {
+                    lost_ms: f.untracked_s * 1e3,
+                    limit_ms: m.max_dropout_ms,
+                })
+            }
+            Some(f) if f.age_s * 1e3 > m.max_latency_ms => Some(Fault::PositionLate {
+                latency_ms: f.age_s * 1e3,
+                limit_ms: m.max_latency_ms,
+            }),
+            Some(_) => None,
+        };
+        if let Some(fault) = fault {
+            self.fault(fault, io);
+            return;
+        }
+        let fenced = self.position.is_some_and(|f| {
+            f.source == PositionSourceKind::MotionCapture
+                && f.pose
+                    .is_some_and(|p| !m.inside_geofence(p.position_m[0], p.position_m[1]))
+        });
+        if fenced {
+            let detail = format!(
+                "the trunk came within {} m of the geofence's edge: walk stopped and held",
+                m.geofence_margin_m
+            );
+            self.emit(Event::Warning {
+                detail: detail.clone(),
+            });
+            self.end_walk_with("geofence", None);
+            self.hold_rad = io.last_goal_rad();
+            self.set_mode(Mode::Holding, &detail);
+        }
     }
 
     /// The rest pose, rad.
@@ -414,12 +490,12 @@ impl ControlCore {
 
     /// Ends a running walk (event), returning its samples; an evaluation's end, with the
     /// interruption as its fault. Any job running ends too.
-    fn end_walk(&mut self, reason: &str, io: &dyn RobotPort) -> Option<Vec<SampleRecord>> {
+    fn end_walk(&mut self, reason: &str) -> Option<Vec<SampleRecord>> {
         let fault = EvalFault::Other {
             detail: format!("interrupted: {reason}"),
         };
         self.end_job(Err(fault.clone()));
-        self.end_walk_with(reason, Some(fault), io)
+        self.end_walk_with(reason, Some(fault))
     }
 
     /// Ends a running walk (event); an evaluation's samples go to its channel (`fault`: `None`
@@ -428,8 +504,8 @@ impl ControlCore {
         &mut self,
         reason: &str,
         fault: Option<EvalFault>,
-        io: &dyn RobotPort,
     ) -> Option<Vec<SampleRecord>> {
+        let truth = self.position_pose();
         let Mode::Walking(w) = &mut self.mode else {
             return None;
         };
@@ -437,7 +513,6 @@ impl ControlCore {
             .t0_tick
             .map_or(0.0, |t0| ticks_to_s(self.period, self.tick_no - t0));
         let start_pose = w.start_pose;
-        let truth = io.ground_truth();
         if fault == Some(EvalFault::Fell) && w.samples.len() < w.samples.capacity() {
             // The tick that found the fall: its sample shows the tilt that ended the walk.
             if let Some(t0) = w.t0_tick {
@@ -547,7 +622,7 @@ impl ControlCore {
         let detail = fault.to_string();
         let eval_fault = fault.to_eval_fault();
         let invalidated = self
-            .end_walk_with(&format!("fault: {detail}"), Some(eval_fault.clone()), io)
+            .end_walk_with(&format!("fault: {detail}"), Some(eval_fault.clone()))
             .is_some();
         // A preparation waits for a transient fault to clear; not for torque off.
         if matches!(kind, FaultKind::Fall | FaultKind::Overheated)
@@ -621,7 +696,7 @@ impl ControlCore {
         let done = self.broadcast_torque_off(io);
         self.end_job(Err(EvalFault::EStop));
         let invalidated = self
-            .end_walk_with("e-stop", Some(EvalFault::EStop), io)
+            .end_walk_with("e-stop", Some(EvalFault::EStop))
             .is_some();
         if invalidated {
             self.emit(Event::Fault {
@@ -721,6 +796,7 @@ impl ControlCore {
         if cooled && cooling {
             self.set_mode(Mode::Idle, "cooled down");
         }
+        self.check_position(io);
         self.run_job(io);
         self.goals(io)
     }
@@ -734,6 +810,7 @@ impl ControlCore {
         let last = io.last_goal_rad();
         let mut walk_done = false;
         let mut profile_failed = None;
+        let pose = self.position_pose();
         let goals = match &mut self.mode {
             Mode::Resting => self.rest_rad,
             Mode::Holding => self.hold_rad,
@@ -747,7 +824,7 @@ impl ControlCore {
                             || tick_no >= w.approach_until_tick
                         {
                             w.t0_tick = Some(tick_no);
-                            w.start_pose = io.ground_truth();
+                            w.start_pose = pose;
                             let s = &self.config.servo_settings;
                             // With the slow-move profile still set the gait would be smoothed
                             // out of shape: not a walk worth scoring.
@@ -762,7 +839,7 @@ impl ControlCore {
                         w.gait.targets(gt, &mut targets);
                         let mut forward = None;
                         if w.samples.len() < w.samples.capacity() {
-                            let r = walk_sample(&self.sensed, gt, w.start_pose, io.ground_truth());
+                            let r = walk_sample(&self.sensed, gt, w.start_pose, pose);
                             forward = r.forward_m;
                             w.samples.push(r);
                         }
@@ -783,7 +860,7 @@ impl ControlCore {
             }
         };
         if walk_done {
-            self.end_walk_with("done", None, io);
+            self.end_walk_with("done", None);
             self.hold_rad = goals;
             self.set_mode(Mode::Holding, "walk done");
         }
@@ -850,6 +927,14 @@ impl ControlCore {
             warnings: self.safety.warnings(),
             experiment: None,
             prompt: None,
+            position: self.position.map(|f| PositionStatus {
+                source: f.source,
+                pose: f.pose,
+                heading_deg: f.pose.map(|p| p.heading_rad().to_degrees()),
+                age_ms: finite_ms(f.age_s),
+                untracked_ms: finite_ms(f.untracked_s),
+                mocap: None,
+            }),
         }
     }
 
@@ -861,7 +946,7 @@ impl ControlCore {
     pub fn begin_shutdown(&mut self, io: &mut dyn RobotPort) -> bool {
         self.end_job(Err(EvalFault::Interrupted));
         if self
-            .end_walk_with("shutdown", Some(EvalFault::Interrupted), io)
+            .end_walk_with("shutdown", Some(EvalFault::Interrupted))
             .is_some()
         {
             tracing::info!("shutdown: gait stopped");

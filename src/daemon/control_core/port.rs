@@ -13,7 +13,6 @@ use crate::config::ServoSettings;
 use crate::control::Robot;
 use crate::dynamixel::BusError;
 use crate::robot::{Joint, JOINT_COUNT};
-use crate::supervisor::sample::BodyPose;
 use crate::transport::Transport;
 
 /// Why the world is reset.
@@ -28,10 +27,6 @@ pub enum ResetFor {
         seed: u64,
     },
 }
-
-/// The trunk's pose by the position source, when the backend has one per tick (the
-/// simulator's ground truth).
-pub type GroundTruth = Box<dyn Fn() -> Option<BodyPose> + Send>;
 
 /// Puts the robot at a pose (joint angles, rad), upright on the ground, when the backend can
 /// (the simulator: `PhysicsPlant::reset_to`). What a person resetting the robot does.
@@ -109,8 +104,6 @@ pub trait RobotPort {
     fn read_board_status(&mut self) -> Result<BoardStatus, ActuatorError>;
     /// Drops IMU samples that arrived while nobody ticked (after a world reset).
     fn drain_imu(&mut self);
-    /// The trunk's pose by the platform's position source, if it has one.
-    fn ground_truth(&self) -> Option<BodyPose>;
     /// The platform puts the robot at a pose itself (the simulator); on the robot the
     /// operator does.
     fn can_reset_world(&self) -> bool;
@@ -119,12 +112,10 @@ pub trait RobotPort {
 }
 
 /// The port the daemon's loop and the simulated evaluator hand the core: the [`Robot`] facade
-/// and the platform's ground truth and world reset (the simulator's; none on the robot).
+/// and the platform's world reset (the simulator's; none on the robot).
 pub struct LoopPort<'a, S: Transport, I: Transport> {
     /// The devices.
     pub robot: &'a mut Robot<S, I>,
-    /// The position source, if any.
-    pub truth: Option<&'a GroundTruth>,
     /// The world reset, if any.
     pub reset: Option<&'a WorldReset>,
 }
@@ -177,9 +168,6 @@ impl<S: Transport, I: Transport> RobotPort for LoopPort<'_, S, I> {
     fn drain_imu(&mut self) {
         // Stale samples dropped; a failing stream is found by the next tick's sense.
         let _ = self.robot.drain_imu();
-    }
-    fn ground_truth(&self) -> Option<BodyPose> {
-        self.truth.and_then(|f| f())
     }
     fn can_reset_world(&self) -> bool {
         self.reset.is_some()

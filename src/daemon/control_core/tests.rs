@@ -43,7 +43,6 @@ struct FakePort {
     homes: u32,
     can_reset: bool,
     resets: Vec<ResetFor>,
-    truth: Option<BodyPose>,
 }
 
 impl FakePort {
@@ -77,7 +76,6 @@ impl FakePort {
             homes: 0,
             can_reset: false,
             resets: Vec::new(),
-            truth: None,
         }
     }
 
@@ -168,9 +166,6 @@ impl RobotPort for FakePort {
         Ok(self.board)
     }
     fn drain_imu(&mut self) {}
-    fn ground_truth(&self) -> Option<BodyPose> {
-        self.truth
-    }
     fn can_reset_world(&self) -> bool {
         self.can_reset
     }
@@ -215,6 +210,8 @@ struct Rig {
     present: [f64; JOINT_COUNT],
     events: Vec<Event>,
     estops_confirmed: Vec<u64>,
+    /// The position fix each tick gets.
+    position: Option<PositionFix>,
 }
 
 fn gait() -> Gait {
@@ -234,6 +231,7 @@ impl Rig {
             present: rest_pose_rad(),
             events: Vec::new(),
             estops_confirmed: Vec::new(),
+            position: None,
         };
         rig.ticks(2);
         assert_eq!(rig.core.state(), RobotState::Resting);
@@ -245,6 +243,7 @@ impl Rig {
     fn tick_with(&mut self, commands: Vec<Command>, estop: bool) -> Vec<Result<u64, ApiError>> {
         let t_s = (self.core.tick_no() + 1) as f64 * 0.01;
         self.core.begin_tick(t_s);
+        self.core.set_position(self.position);
         let answers = commands
             .into_iter()
             .map(|c| self.core.handle(c, &mut self.port))
@@ -858,10 +857,10 @@ fn a_failed_homing_ends_the_job_in_a_communication_fault_and_a_homing_ends_when_
 fn an_evaluation_resets_the_world_with_its_seed_and_ends_with_its_samples() {
     let mut rig = Rig::new();
     rig.port.can_reset = true;
-    rig.port.truth = Some(BodyPose {
+    rig.position = Some(PositionFix::exact(Some(BodyPose {
         position_m: [0.0, 0.0, 0.4],
         orientation: [1.0, 0.0, 0.0, 0.0],
-    });
+    })));
     let (c, rx) = run_evaluation(0xD1CE);
     rig.command(c).unwrap();
     assert_eq!(rig.port.resets, vec![ResetFor::Evaluation { seed: 0xD1CE }]);

@@ -5,13 +5,14 @@
 //!
 //! Per tick:
 //! 1. wait for the tick ([`LoopClock`]: wall clock, or the simulated clock paced to X × wall time);
-//! 2. pending [`Command`]s, each handled by the core and acknowledged with this tick's number;
-//! 3. the e-stop flags (socket, SIGUSR1), after the commands so a torque-on queued in the same
+//! 2. the position source's fix ([`PositionSource::poll`]), if the platform has one;
+//! 3. pending [`Command`]s, each handled by the core and acknowledged with this tick's number;
+//! 4. the e-stop flags (socket, SIGUSR1), after the commands so a torque-on queued in the same
 //!    tick cannot undo it: if set, a broadcast Torque Enable 0 in this tick;
-//! 4. sense: one Sync Read and the IMU's samples ([`Robot::sense`]);
-//! 5. the core's [`step`](ControlCore::step): safety, jobs, and the goals of the present mode, in
+//! 5. sense: one Sync Read and the IMU's samples ([`Robot::sense`]);
+//! 6. the core's [`step`](ControlCore::step): safety, jobs, and the goals of the present mode, in
 //!    ONE Sync Write ([`Robot::write_goals`]), clamped to the calibrated limits;
-//! 6. timing statistics, status snapshot, events.
+//! 7. timing statistics, status snapshot, events.
 //!
 //! Its parts: [`clock`] (the loop's clock) and [`commands`] (the command channel, the shared
 //! snapshot); what the robot does is the core's ([`super::control_core`]).
@@ -20,9 +21,8 @@ pub mod clock;
 pub mod commands;
 
 pub use super::control_core::{
-    length_change_deadline_s, rest_pose_rad, GroundTruth, ResetFor, WorldReset, FALL_GRACE_S,
-    HOMING_TIMEOUT_S, LENGTH_CHANGE_TIMEOUT_S, PREPARE_FAULT_WAIT_S, PREPARE_POSE_S, REBOOT_WAIT_S,
-    SETTLE_S,
+    length_change_deadline_s, rest_pose_rad, ResetFor, WorldReset, FALL_GRACE_S, HOMING_TIMEOUT_S,
+    LENGTH_CHANGE_TIMEOUT_S, PREPARE_FAULT_WAIT_S, PREPARE_POSE_S, REBOOT_WAIT_S, SETTLE_S,
 };
 pub use clock::{LoopClock, SimSpeed, TickTime};
 pub use commands::{
@@ -41,6 +41,7 @@ use super::control_core::{near, ControlCore, LoopPort};
 use super::timing::TimingStats;
 use crate::config::DaemonConfig;
 use crate::control::{Robot, Sensed};
+use crate::position::PositionSource;
 use crate::robot::JOINT_COUNT;
 use crate::transport::Transport;
 
@@ -48,7 +49,7 @@ use crate::transport::Transport;
 pub struct ControlLoop<S: Transport, I: Transport> {
     core: ControlCore,
     robot: Robot<S, I>,
-    truth: Option<GroundTruth>,
+    position: Option<Box<dyn PositionSource>>,
     world_reset: Option<WorldReset>,
     clock: LoopClock,
     backend: &'static str,
@@ -65,7 +66,6 @@ macro_rules! core_and_port {
             &mut $lp.core,
             &mut LoopPort {
                 robot: &mut $lp.robot,
-                truth: $lp.truth.as_ref(),
                 reset: $lp.world_reset.as_ref(),
             },
         )
@@ -83,13 +83,13 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         shared: Arc<Shared>,
         events: tokio::sync::broadcast::Sender<Event>,
         commands: CommandReceiver,
-        truth: Option<GroundTruth>,
+        position: Option<Box<dyn PositionSource>>,
     ) -> Self {
-        let lp = Self {
+        let mut lp = Self {
             stats: TimingStats::new(f64::from(config.control.loop_rate_hz)),
             core: ControlCore::new(config, robot.calibration().clone()),
             robot,
-            truth,
+            position,
             world_reset: None,
             clock,
             backend,
@@ -97,6 +97,10 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
             events,
             commands,
         };
+        // Which source it has shows from the start, before its first fix.
+        let kind = lp.position.as_ref().map(|p| p.kind());
+        lp.core
+            .set_position(kind.map(crate::position::PositionFix::none_yet));
         // The snapshot says Resting from the start, whoever steps the loop.
         lp.publish();
         lp
@@ -147,6 +151,9 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         let started = Instant::now();
         let tick_no = self.core.begin_tick(time.t_s);
         self.shared.tick.store(tick_no, Ordering::SeqCst);
+        // Where the trunk is, as of this tick (the world moved while the clock waited).
+        let fix = self.position.as_mut().map(|p| p.poll(time.t_s));
+        self.core.set_position(fix);
         // Commands.
         let mut shutdown = false;
         loop {
@@ -201,7 +208,10 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
 
     /// Publishes the status snapshot.
     fn publish(&self) {
-        let report = self.core.status_report(self.backend, self.stats.report());
+        let mut report = self.core.status_report(self.backend, self.stats.report());
+        if let (Some(p), Some(source)) = (report.position.as_mut(), self.position.as_ref()) {
+            p.mocap = source.health();
+        }
         // A panic elsewhere while holding the lock must not freeze the status.
         *self
             .shared

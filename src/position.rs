@@ -1,0 +1,93 @@
+//! Where the trunk is: the position source the control loop polls once per tick — the
+//! simulator's ground truth, or motion capture ([`crate::mocap`]) on the robot and against the
+//! simulator's emulated Motive server.
+//!
+//! The control core sees only the tick's [`PositionFix`]: the latest pose, how old it is and
+//! how long the body has been untracked. It records the pose in the walk's samples, ends an
+//! evaluation at its distance, judges a fix too old or a track lost too long as a position
+//! fault, and keeps a walk inside the geofence.
+
+use serde::{Deserialize, Serialize};
+
+use crate::supervisor::sample::BodyPose;
+
+/// What kind of source a fix comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PositionSourceKind {
+    /// The simulator's physics world.
+    SimGroundTruth,
+    /// A motion capture system (NatNet).
+    MotionCapture,
+}
+
+/// The position source's reading at one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PositionFix {
+    /// The source.
+    pub source: PositionSourceKind,
+    /// The latest tracked pose (world frame, z up), if there was one.
+    pub pose: Option<BodyPose>,
+    /// The latency of the source's latest reading (capture to transmission, for motion
+    /// capture), s.
+    pub age_s: f64,
+    /// How long the body has been untracked or silent (0 while it is tracked), s.
+    pub untracked_s: f64,
+}
+
+impl PositionFix {
+    /// No fix yet from a source of `kind` (before its first poll).
+    #[must_use]
+    pub fn none_yet(kind: PositionSourceKind) -> Self {
+        Self {
+            source: kind,
+            pose: None,
+            age_s: f64::INFINITY,
+            untracked_s: f64::INFINITY,
+        }
+    }
+
+    /// A fix that is exact and current (the simulator's ground truth).
+    #[must_use]
+    pub fn exact(pose: Option<BodyPose>) -> Self {
+        Self {
+            source: PositionSourceKind::SimGroundTruth,
+            untracked_s: if pose.is_some() { 0.0 } else { f64::INFINITY },
+            pose,
+            age_s: 0.0,
+        }
+    }
+}
+
+/// A position source, polled by the control loop once per tick (after the tick's clock, before
+/// its commands).
+pub trait PositionSource: Send {
+    /// What kind of source it is.
+    fn kind(&self) -> PositionSourceKind;
+    /// The fix at loop time `t_s`.
+    fn poll(&mut self, t_s: f64) -> PositionFix;
+    /// Its health for the status (motion capture), if it has one to tell.
+    fn health(&self) -> Option<crate::mocap::MocapHealth> {
+        None
+    }
+}
+
+/// The simulator's ground truth as a position source: the physics world's trunk pose, exact
+/// and current.
+pub struct GroundTruthSource(Box<dyn Fn() -> Option<BodyPose> + Send>);
+
+impl GroundTruthSource {
+    /// The source reading `truth` each tick.
+    pub fn new(truth: impl Fn() -> Option<BodyPose> + Send + 'static) -> Self {
+        Self(Box::new(truth))
+    }
+}
+
+impl PositionSource for GroundTruthSource {
+    fn kind(&self) -> PositionSourceKind {
+        PositionSourceKind::SimGroundTruth
+    }
+    fn poll(&mut self, _t_s: f64) -> PositionFix {
+        PositionFix::exact((self.0)())
+    }
+}
