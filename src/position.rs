@@ -59,8 +59,8 @@ impl PositionFix {
     }
 }
 
-/// A position source, polled by the control loop once per tick (after the tick's clock, before
-/// its commands).
+/// A position source, polled by the control loop once per tick, right after the tick's sensing
+/// (so that a sample's pose goes with its joints and IMU).
 pub trait PositionSource: Send {
     /// What kind of source it is.
     fn kind(&self) -> PositionSourceKind;

@@ -408,3 +408,78 @@ fn explicit_config_must_exist_and_overrides_are_validated() {
         .expect_err("empty");
     assert_eq!(problems[0].field, "paths.state_dir");
 }
+
+#[test]
+fn the_mocap_section_is_checked_like_the_others() {
+    // A rigid body by id, unicast, z up: accepted.
+    let text = edited(
+        "rigid_body = { name = \"DyRET\" }",
+        "rigid_body = { id = 3 }",
+    )
+    .replace("transport = \"multicast\"", "transport = \"unicast\"")
+    .replace("up_axis = \"y\"", "up_axis = \"z\"");
+    let c = parse_str(&text).expect("valid");
+    assert_eq!(c.mocap.rigid_body, RigidBodySelector::Id(3));
+    assert_eq!(c.mocap.transport, MocapTransport::Unicast);
+    assert_eq!(c.mocap.up_axis, UpAxis::Z);
+    // Each bad value names its field and line.
+    for (old, new, field) in [
+        (
+            "multicast_group = \"239.255.42.99\"",
+            "multicast_group = \"10.0.0.1\"",
+            "mocap.multicast_group",
+        ),
+        (
+            "max_latency_ms = 50.0",
+            "max_latency_ms = 0.0",
+            "mocap.max_latency_ms",
+        ),
+        (
+            "max_dropout_ms = 200.0",
+            "max_dropout_ms = -5.0",
+            "mocap.max_dropout_ms",
+        ),
+        (
+            "geofence_m = [-2.0, -2.0, 2.0, 2.0]",
+            "geofence_m = [2.0, -2.0, -2.0, 2.0]",
+            "mocap.geofence_m",
+        ),
+        (
+            "geofence_margin_m = 0.3",
+            "geofence_margin_m = 2.5",
+            "mocap.geofence_margin_m",
+        ),
+        (
+            "heading_offset_deg = 0.0",
+            "heading_offset_deg = 270.0",
+            "mocap.heading_offset_deg",
+        ),
+        ("data_port = 1511", "data_port = 0", "mocap.command_port"),
+    ] {
+        let text = edited(old, new);
+        let (err, msg) = error_of(&text);
+        assert!(matches!(err, ConfigError::Invalid { .. }), "{err:?}");
+        assert!(msg.contains(field), "{msg}");
+    }
+    // Wrong words are refused by the parser, naming the field.
+    let (_, msg) = error_of(&edited("up_axis = \"y\"", "up_axis = \"x\""));
+    assert!(msg.contains("mocap.up_axis"), "{msg}");
+    let (_, msg) = error_of(&edited(
+        "server_address = \"127.0.0.1\"",
+        "server_address = \"motive\"",
+    ));
+    assert!(msg.contains("mocap.server_address"), "{msg}");
+    // An old file without the section is told which.
+    let start = EXAMPLE.find("[mocap]").expect("section");
+    let (_, msg) = error_of(&EXAMPLE[..start]);
+    assert!(msg.contains("field `mocap`"), "{msg}");
+}
+
+#[test]
+fn the_geofence_keeps_its_margin() {
+    let m = MocapConfig::default();
+    assert!(m.inside_geofence(0.0, 0.0));
+    assert!(m.inside_geofence(1.69, -1.69));
+    assert!(!m.inside_geofence(1.71, 0.0));
+    assert!(!m.inside_geofence(0.0, -1.8));
+}

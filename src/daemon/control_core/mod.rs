@@ -274,8 +274,9 @@ impl ControlCore {
         &mut self.sensed
     }
 
-    /// The position source's fix of this tick (the driver polls the source after the tick's
-    /// clock, before its commands); `None` where the platform has no position source.
+    /// The position source's fix of this tick (the driver polls the source right after the
+    /// tick's sensing, before [`step`](Self::step)); `None` where the platform has no position
+    /// source. Commands handled earlier in the tick see the previous tick's fix.
     pub fn set_position(&mut self, fix: Option<PositionFix>) {
         self.position = fix;
     }

@@ -954,3 +954,149 @@ fn the_shutdown_ends_an_evaluation_as_interrupted_and_turns_torque_off() {
     assert!(!rig.port.torque);
     assert_eq!(rig.port.watchdog_ms, Some(0), "the bus watchdog disarmed");
 }
+
+/// An evaluation that ends at its distance (its position source matters).
+fn run_measured_evaluation(seed: u64) -> (Command, Receiver<Result<EvaluationEnd, EvalFault>>) {
+    let (c, rx) = run_evaluation(seed);
+    let Command::RunEvaluation {
+        gait,
+        spec,
+        complexity,
+        evaluation_seed,
+        label,
+        done,
+        ..
+    } = c
+    else {
+        unreachable!()
+    };
+    (
+        Command::RunEvaluation {
+            gait,
+            spec,
+            stop_at_distance: true,
+            complexity,
+            evaluation_seed,
+            label,
+            done,
+        },
+        rx,
+    )
+}
+
+/// A motion capture fix of the trunk at `(x, y)` m (the identity orientation faces +y).
+fn mocap_at(x: f64, y: f64) -> PositionFix {
+    PositionFix {
+        source: PositionSourceKind::MotionCapture,
+        pose: Some(BodyPose {
+            position_m: [x, y, 0.4],
+            orientation: [1.0, 0.0, 0.0, 0.0],
+        }),
+        age_s: 0.004,
+        untracked_s: 0.0,
+    }
+}
+
+#[test]
+fn a_lost_or_late_position_during_a_measured_walk_is_a_position_fault_and_the_robot_holds() {
+    for (untracked_s, age_s, expect) in
+        [(0.25, 0.004, "position lost"), (0.0, 0.08, "position late")]
+    {
+        let mut rig = Rig::new();
+        rig.position = Some(mocap_at(0.0, 0.0));
+        let (c, rx) = run_measured_evaluation(1);
+        rig.command(c).unwrap();
+        rig.ticks(50 + 200);
+        assert!(rx.try_recv().is_err(), "still walking");
+        // Within the limits (200 ms, 50 ms): no fault.
+        rig.position = Some(PositionFix {
+            untracked_s: 0.15,
+            age_s: 0.03,
+            ..mocap_at(0.0, 0.0)
+        });
+        rig.ticks(5);
+        assert!(rx.try_recv().is_err(), "within the limits");
+        rig.position = Some(PositionFix {
+            untracked_s,
+            age_s,
+            ..mocap_at(0.0, 0.0)
+        });
+        rig.ticks(1);
+        match rx.try_recv() {
+            Ok(Err(EvalFault::PositionUnavailable { reason })) => {
+                assert!(reason.contains(expect), "{reason}");
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(rig.state(), RobotState::Holding);
+        assert!(rig.port.torque, "a position fault holds, torque on");
+        assert!(rig.events.iter().any(|e| matches!(
+            e,
+            Event::Fault {
+                fault: FaultKind::Position,
+                evaluation_invalidated: true,
+                ..
+            }
+        )));
+    }
+    // No fix at all during a measured walk: lost.
+    let mut rig = Rig::new();
+    rig.position = Some(PositionFix::none_yet(PositionSourceKind::MotionCapture));
+    let (c, rx) = run_measured_evaluation(1);
+    rig.command(c).unwrap();
+    rig.ticks(50 + 2);
+    assert!(matches!(
+        rx.try_recv(),
+        Ok(Err(EvalFault::PositionUnavailable { .. }))
+    ));
+}
+
+#[test]
+fn a_walk_timed_only_by_its_timeout_ignores_the_position_source() {
+    let mut rig = Rig::new();
+    rig.position = Some(PositionFix {
+        untracked_s: 5.0,
+        ..mocap_at(0.0, 0.0)
+    });
+    let (c, rx) = run_evaluation(1);
+    rig.command(c).unwrap();
+    rig.ticks(50 + 1000 + 2);
+    let end = rx.try_recv().expect("ended").expect("no fault");
+    assert_eq!(end.samples.len(), 1000);
+}
+
+#[test]
+fn a_motion_captured_trunk_near_the_geofence_ends_the_walk_held_and_scored() {
+    let mut rig = Rig::new();
+    rig.position = Some(mocap_at(0.0, 0.0));
+    let (c, rx) = run_measured_evaluation(1);
+    rig.command(c).unwrap();
+    rig.ticks(50 + 100);
+    // The default fence is ±2 m with a 0.3 m margin: 1.75 m to the side stops the walk.
+    rig.position = Some(mocap_at(1.6, 0.0));
+    rig.ticks(1);
+    assert!(rx.try_recv().is_err(), "inside the fence");
+    rig.position = Some(mocap_at(1.75, 0.0));
+    rig.ticks(1);
+    let end = rx.try_recv().expect("ended").expect("scored, not a fault");
+    assert!(!end.fell);
+    let last = end.samples.last().unwrap();
+    assert!(last.forward_m.unwrap().abs() < 1e-12);
+    assert!((last.lateral_m.unwrap() - 1.6).abs() < 1e-12);
+    assert_eq!(rig.state(), RobotState::Holding);
+    assert!(rig
+        .events
+        .iter()
+        .any(|e| matches!(e, Event::Warning { detail } if detail.contains("geofence"))));
+    // The simulator's ground truth has no fence.
+    let mut rig = Rig::new();
+    rig.position = Some(PositionFix::exact(mocap_at(0.0, 0.0).pose));
+    let (c, rx) = run_measured_evaluation(1);
+    rig.command(c).unwrap();
+    rig.ticks(50 + 100);
+    rig.position = Some(PositionFix::exact(mocap_at(0.0, 1.9).pose));
+    rig.ticks(1);
+    // 1.9 m forward: past the evaluation's distance (1 m), so it ends as done.
+    let end = rx.try_recv().expect("ended").expect("done");
+    assert_eq!(end.samples.last().unwrap().forward_m, Some(1.9));
+}

@@ -5,14 +5,14 @@
 //!
 //! Per tick:
 //! 1. wait for the tick ([`LoopClock`]: wall clock, or the simulated clock paced to X × wall time);
-//! 2. the position source's fix ([`PositionSource::poll`]), if the platform has one;
-//! 3. pending [`Command`]s, each handled by the core and acknowledged with this tick's number;
-//! 4. the e-stop flags (socket, SIGUSR1), after the commands so a torque-on queued in the same
+//! 2. pending [`Command`]s, each handled by the core and acknowledged with this tick's number;
+//! 3. the e-stop flags (socket, SIGUSR1), after the commands so a torque-on queued in the same
 //!    tick cannot undo it: if set, a broadcast Torque Enable 0 in this tick;
-//! 5. sense: one Sync Read and the IMU's samples ([`Robot::sense`]);
-//! 6. the core's [`step`](ControlCore::step): safety, jobs, and the goals of the present mode, in
+//! 4. sense: one Sync Read and the IMU's samples ([`Robot::sense`]), then the position
+//!    source's fix ([`PositionSource::poll`]), if the platform has one;
+//! 5. the core's [`step`](ControlCore::step): safety, jobs, and the goals of the present mode, in
 //!    ONE Sync Write ([`Robot::write_goals`]), clamped to the calibrated limits;
-//! 7. timing statistics, status snapshot, events.
+//! 6. timing statistics, status snapshot, events.
 //!
 //! Its parts: [`clock`] (the loop's clock) and [`commands`] (the command channel, the shared
 //! snapshot); what the robot does is the core's ([`super::control_core`]).
@@ -151,9 +151,6 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         let started = Instant::now();
         let tick_no = self.core.begin_tick(time.t_s);
         self.shared.tick.store(tick_no, Ordering::SeqCst);
-        // Where the trunk is, as of this tick (the world moved while the clock waited).
-        let fix = self.position.as_mut().map(|p| p.poll(time.t_s));
-        self.core.set_position(fix);
         // Commands.
         let mut shutdown = false;
         loop {
@@ -189,6 +186,9 @@ impl<S: Transport, I: Transport> ControlLoop<S, I> {
         }
         // Sense, then the core's step, then its goals in one write.
         self.robot.sense(time.t_s, self.core.sensed_mut());
+        // Where the trunk is, as of the sensing (a sample's pose goes with its joints and IMU).
+        let fix = self.position.as_mut().map(|p| p.poll(time.t_s));
+        self.core.set_position(fix);
         let goals = {
             let (core, port) = core_and_port!(self);
             core.step(port)
