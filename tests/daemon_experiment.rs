@@ -79,14 +79,6 @@ fn start_experiment(d: &Daemon, config: &ExperimentConfig) -> ExperimentView {
     }
 }
 
-fn journal(dir: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(dir.join("journal.jsonl"))
-        .expect("journal")
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("a JSON line"))
-        .collect()
-}
-
 fn summary(dir: &Path) -> Summary {
     serde_json::from_slice(&std::fs::read(dir.join("summary.json")).expect("summary.json"))
         .expect("summary")
@@ -116,7 +108,7 @@ fn nothing_lost(lines: &[serde_json::Value]) {
     }
 }
 
-use common::daemon::{drive, OPERATOR_DISTANCE_M};
+use common::daemon::{drive, journal, OPERATOR_DISTANCE_M};
 
 #[test]
 fn a_whole_experiment_of_64_evaluations_runs_through_the_daemon_and_the_socket() {

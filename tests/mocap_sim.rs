@@ -22,7 +22,7 @@ use dyret::supervisor::{ExperimentConfig, OperatorAction, PositionSource};
 use dyret_sim::Fault;
 
 mod common;
-use common::daemon::drive;
+use common::daemon::{drive, journal};
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
@@ -85,14 +85,6 @@ fn start_experiment(d: &Daemon, config: &ExperimentConfig) {
         Response::Experiment(_) => {}
         other => panic!("{other:?}"),
     }
-}
-
-fn journal(dir: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(dir.join("journal.jsonl"))
-        .expect("journal")
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("a JSON line"))
-        .collect()
 }
 
 /// Runs `config` on `d` to its end, every prompt answered `continue`; returns the journal.

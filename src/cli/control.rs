@@ -296,19 +296,13 @@ pub fn format_status(r: &StatusReport) -> String {
         None => s.push_str("imu:      none\n"),
     }
     if let Some(p) = &r.position {
-        match &p.pose {
-            Some(pose) => {
-                let _ = write!(
-                    s,
-                    "position: x {:+.3} y {:+.3} z {:+.3} m, heading {:+.1}°",
-                    pose.position_m[0],
-                    pose.position_m[1],
-                    pose.position_m[2],
-                    pose.heading_rad().to_degrees()
-                );
-            }
-            None => s.push_str("position: none"),
-        }
+        let _ = write!(
+            s,
+            "position: {}",
+            p.pose
+                .as_ref()
+                .map_or_else(|| "none".to_string(), super::mocap::pose_text)
+        );
         let _ = write!(s, " ({})", state_name(&p.source));
         if p.untracked_ms > 0.0 {
             let _ = write!(s, ", untracked for {:.0} ms", p.untracked_ms);

@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context};
 use dyret::config::{DaemonConfig, MocapConfig, MocapTransport, RigidBodySelector, UpAxis};
 use dyret::mocap::{ClientState, MocapHealth, NatNetClient};
+use dyret::supervisor::sample::BodyPose;
 
 /// Arguments of `dyret mocap`.
 #[derive(clap::Args, Debug)]
@@ -104,22 +105,23 @@ impl WatchArgs {
     }
 }
 
+/// A pose for people: position and heading.
+pub(crate) fn pose_text(p: &BodyPose) -> String {
+    format!(
+        "x {:+.3} y {:+.3} z {:+.3} m, heading {:+.1}°",
+        p.position_m[0],
+        p.position_m[1],
+        p.position_m[2],
+        p.heading_rad().to_degrees()
+    )
+}
+
 /// One line for people.
 fn line(h: &MocapHealth) -> String {
-    let mut s = String::new();
-    match &h.pose {
-        Some(p) => {
-            let _ = write!(
-                s,
-                "x {:+.3} y {:+.3} z {:+.3} m, heading {:+.1}°",
-                p.position_m[0],
-                p.position_m[1],
-                p.position_m[2],
-                p.heading_rad().to_degrees()
-            );
-        }
-        None => s.push_str("no tracked pose"),
-    }
+    let mut s = h
+        .pose
+        .as_ref()
+        .map_or_else(|| "no tracked pose".to_string(), pose_text);
     let _ = write!(
         s,
         " | {} | {:.1} Hz, latency {}, {} frames, {} dropped",

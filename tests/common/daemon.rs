@@ -7,6 +7,15 @@ use dyret::daemon::Daemon;
 use dyret::supervisor::{ExperimentView, OperatorAction};
 use tokio::sync::broadcast::error::TryRecvError;
 
+/// The journal of the experiment in `dir`, one JSON value per line.
+pub fn journal(dir: &std::path::Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("journal.jsonl"))
+        .expect("journal")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect()
+}
+
 /// What the scripted operator measured, m.
 pub const OPERATOR_DISTANCE_M: f64 = 0.4;
 
