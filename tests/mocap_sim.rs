@@ -13,7 +13,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use dyret::config::{DaemonConfig, MocapTransport};
-use dyret::daemon::api::{Request, Response, Service as _};
+use dyret::daemon::api::{Event, PromptKind, Request, Response, Service as _};
 use dyret::daemon::control_loop::SimSpeed;
 use dyret::daemon::Daemon;
 use dyret::position::PositionSourceKind;
@@ -262,4 +262,56 @@ fn a_walk_heading_out_of_the_geofence_is_stopped_inside_it() {
         }
     }
     assert!(stopped > 0, "no walk reached the fence");
+}
+
+#[test]
+fn each_reset_prompt_says_how_far_the_robot_stands_from_the_first_start_pose() {
+    let _one = one_at_a_time();
+    let dir = tempfile::tempdir().unwrap();
+    let state_dir = dir.path().join("state");
+    let d = start(&state_dir, Some(MocapTransport::Multicast), |_| {});
+    let mut events = d.service().subscribe();
+    start_experiment(&d, &experiment("offsets", 4, PositionSource::MotionCapture));
+    let mut resets = Vec::new();
+    let mut live = Vec::new();
+    let (_, reason) = drive(
+        &d,
+        &mut events,
+        Duration::from_secs(600),
+        |p| {
+            if p.kind == PromptKind::Reset {
+                resets.push((p.message.clone(), p.start_offset));
+            }
+            OperatorAction::Continue
+        },
+        |d, e| {
+            if let Event::Prompt(p) = e {
+                if p.kind == PromptKind::Reset {
+                    if let Ok(Response::Status(s)) = d.service().handle(Request::Status) {
+                        live.push(s.prompt.and_then(|p| p.start_offset));
+                    }
+                }
+            }
+        },
+    );
+    d.shutdown();
+    assert_eq!(reason, "finished");
+    assert!(resets.len() >= 4, "{resets:?}");
+    // The first: no reference yet; where the robot stands becomes it.
+    assert!(resets[0].1.is_none());
+    assert!(
+        resets[0].0.contains("becomes the start pose"),
+        "{}",
+        resets[0].0
+    );
+    // The later ones: the robot stands where the last walk left it (the simulator resets the
+    // world only when the operator continues), away from the first start pose.
+    for (message, offset) in &resets[1..] {
+        let o = offset.expect("an offset");
+        assert!(message.contains("from the first start pose"), "{message}");
+        assert!(o.distance_m > 0.01 && o.distance_m < 1.5, "{o:?}");
+        assert!((o.forward_m.hypot(o.lateral_m) - o.distance_m).abs() < 1e-9);
+    }
+    // `status` has it too, computed when asked.
+    assert!(live[1..].iter().all(Option::is_some), "{live:?}");
 }

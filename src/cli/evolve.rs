@@ -93,7 +93,8 @@ pub enum PositionArg {
     SimGroundTruth,
     /// The operator measures and enters the distance after each walk.
     Operator,
-    /// A motion capture system attached to the daemon.
+    /// Motion capture (the daemon's `[mocap]`: OptiTrack Motive over NatNet, or its emulation on
+    /// a simulated daemon): distances measured by the daemon, walks end at 1 m.
     MotionCapture,
 }
 

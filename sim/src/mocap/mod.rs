@@ -302,4 +302,37 @@ mod tests {
         assert_eq!(frames(&mut e, 80, silent), vec![(6, true, 0.025)]);
         assert_eq!(e.counts().1, 1);
     }
+
+    #[test]
+    fn jitter_and_drops_follow_the_seed() {
+        let config = MotiveConfig {
+            latency: Duration::from_millis(3),
+            jitter: Duration::from_millis(4),
+            drop_probability: 0.25,
+            seed: 9,
+            ..MotiveConfig::default()
+        };
+        let run = |config: &MotiveConfig| {
+            let mut e = MotiveEmulator::new(config.clone());
+            let mut seen = Vec::new();
+            for t in 0..400 {
+                seen.extend(frames(&mut e, t * 10, MocapConditions::default()));
+            }
+            (seen, e.counts())
+        };
+        let (seen, (sent, dropped)) = run(&config);
+        assert_eq!(
+            sent + dropped,
+            400 - 1,
+            "the last frames may still be in flight"
+        );
+        assert!((70..130).contains(&dropped), "{dropped} of 400 dropped");
+        for (_, tracked, latency) in &seen {
+            assert!(*tracked);
+            assert!((0.003..=0.007 + 1e-9).contains(latency), "{latency}");
+        }
+        // The same seed, the same frames; another seed, others.
+        assert_eq!(run(&config).0, seen);
+        assert_ne!(run(&MotiveConfig { seed: 10, ..config }).0, seen);
+    }
 }
