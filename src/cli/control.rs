@@ -304,8 +304,12 @@ pub fn format_status(r: &StatusReport) -> String {
                 .map_or_else(|| "none".to_string(), super::mocap::pose_text)
         );
         let _ = write!(s, " ({})", state_name(&p.source));
-        if p.untracked_ms > 0.0 {
-            let _ = write!(s, ", untracked for {:.0} ms", p.untracked_ms);
+        match p.untracked_ms {
+            Some(ms) if ms > 0.0 => {
+                let _ = write!(s, ", untracked for {ms:.0} ms");
+            }
+            Some(_) => {}
+            None => s.push_str(", never tracked"),
         }
         s.push('\n');
         if let Some(m) = &p.mocap {

@@ -338,10 +338,13 @@ pub struct PositionStatus {
     /// Its heading (the trunk's forward from the world's +x, counter-clockwise), degrees.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub heading_deg: Option<f64>,
-    /// Its age, ms.
-    pub age_ms: f64,
-    /// How long the body has been untracked, ms.
-    pub untracked_ms: f64,
+    /// The latest reading's latency (motion capture: Motive's, capture to transmission), ms;
+    /// none before the first.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub latency_ms: Option<f64>,
+    /// How long the body has been untracked, ms; none if it never was tracked.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub untracked_ms: Option<f64>,
     /// Motion capture's health, with motion capture.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mocap: Option<crate::mocap::MocapHealth>,

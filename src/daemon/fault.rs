@@ -104,12 +104,22 @@ pub enum Fault {
         /// The limit, ms.
         limit_ms: f64,
     },
-    /// The position source's pose is older than allowed during an evaluation.
+    /// The position source's latest frame came later after its capture than allowed, during
+    /// an evaluation.
     PositionLate {
-        /// Its age, ms.
+        /// Its latency (capture to transmission), ms.
         latency_ms: f64,
         /// The limit, ms.
         limit_ms: f64,
+    },
+    /// An evaluation's walk started with the trunk at the geofence's edge.
+    OutsideGeofence {
+        /// Where the trunk was, m.
+        x_m: f64,
+        /// Where the trunk was, m.
+        y_m: f64,
+        /// The fence's margin, m.
+        margin_m: f64,
     },
     /// Anything else.
     Other {
@@ -129,7 +139,9 @@ impl Fault {
             Fault::ImuStale { .. } => FaultKind::ImuStale,
             Fault::Fall { .. } => FaultKind::Fall,
             Fault::StuckActuator { .. } => FaultKind::StuckActuator,
-            Fault::PositionLost { .. } | Fault::PositionLate { .. } => FaultKind::Position,
+            Fault::PositionLost { .. }
+            | Fault::PositionLate { .. }
+            | Fault::OutsideGeofence { .. } => FaultKind::Position,
             Fault::Other { .. } => FaultKind::Other,
         }
     }
@@ -152,11 +164,11 @@ impl Fault {
             },
             Fault::ImuStale { .. } => EvalFault::ImuStale,
             Fault::StuckActuator { channel } => EvalFault::StuckActuator { actuator: *channel },
-            Fault::PositionLost { .. } | Fault::PositionLate { .. } => {
-                EvalFault::PositionUnavailable {
-                    reason: self.to_string(),
-                }
-            }
+            Fault::PositionLost { .. }
+            | Fault::PositionLate { .. }
+            | Fault::OutsideGeofence { .. } => EvalFault::PositionUnavailable {
+                reason: self.to_string(),
+            },
             Fault::HardwareAlert { .. } => EvalFault::Other {
                 detail: format!("hardware alert: {self}"),
             },
@@ -216,7 +228,17 @@ impl std::fmt::Display for Fault {
                 limit_ms,
             } => write!(
                 f,
-                "position late: the latest pose is {latency_ms:.0} ms old (limit {limit_ms:.0} ms)"
+                "position late: the latest frame left Motive {latency_ms:.0} ms after its capture \
+                 (limit {limit_ms:.0} ms)"
+            ),
+            Fault::OutsideGeofence {
+                x_m,
+                y_m,
+                margin_m,
+            } => write!(
+                f,
+                "the walk started with the trunk at ({x_m:.2}, {y_m:.2}) m, within {margin_m} m of \
+                 the geofence's edge: place the robot inside the fence"
             ),
             Fault::StuckActuator { channel } => {
                 let name =

@@ -18,7 +18,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use super::api::{ApiError, ErrorKind, Event, Request, Response, RobotState, Service};
+use super::api::{ApiError, ErrorKind, Event, PromptKind, Request, Response, RobotState, Service};
 use super::control_loop::{send_command, ACK_TIMEOUT};
 use super::control_loop::{Command, CommandSender, Shared};
 use super::evaluator::DaemonEvaluator;
@@ -263,7 +263,7 @@ impl DaemonService {
                     let s = shared.status.lock().ok()?;
                     s.position
                         .as_ref()
-                        .filter(|p| p.untracked_ms < 500.0)
+                        .filter(|p| p.untracked_ms.is_some_and(|ms| ms < 500.0))
                         .and_then(|p| p.pose)
                 }))
             }
@@ -363,8 +363,9 @@ impl Service for DaemonService {
                     if !r.ended.load(Ordering::SeqCst) {
                         s.experiment = r.view.lock().ok().map(|v| v.clone());
                         s.prompt = r.operator.pending();
-                        if let Some(p) = s.prompt.as_mut().filter(|p| p.start_offset.is_some()) {
-                            // Live, while the operator moves the robot.
+                        if let Some(p) = s.prompt.as_mut().filter(|p| p.kind == PromptKind::Reset) {
+                            // Live, while the operator moves the robot (none before the first
+                            // reset set the reference, or without motion capture).
                             p.start_offset = r.operator.start_offset();
                         }
                     }

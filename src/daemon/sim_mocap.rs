@@ -26,7 +26,13 @@ pub struct LockstepMocap {
     server: MotiveServer,
     source: MocapSource,
     axes: Axes,
+    /// Ticks in a row whose frames did not arrive within the bound.
+    misses: u32,
 }
+
+/// After this many ticks in a row without their frames, the lockstep stops waiting (a broken
+/// loopback would otherwise cost the bound every tick); the position faults then tell.
+const MAX_MISSES: u32 = 3;
 
 impl LockstepMocap {
     /// The emulated server of `config` (its server address must be loopback) on `robot`'s
@@ -85,13 +91,25 @@ impl LockstepMocap {
                     .unwrap_or_else(|| "no answer".into())
             ));
         }
-        Ok(Self {
+        let mut lockstep = Self {
             robot: robot.clone(),
             emulator,
             server,
             source,
             axes: Axes::new(config.up_axis, config.heading_offset_deg),
-        })
+            misses: 0,
+        };
+        // The frames must arrive too (multicast on loopback can be blocked where the command
+        // channel is not): one frame now, or no motion capture.
+        lockstep.poll(t);
+        if lockstep.misses > 0 {
+            return Err(format!(
+                "the emulated Motive server's frames do not reach the robot's NatNet client \
+                 ({:?} to port {}); try transport = \"unicast\"",
+                config.transport, config.data_port
+            ));
+        }
+        Ok(lockstep)
     }
 
     /// The emulated server's command address.
@@ -121,8 +139,21 @@ impl PositionSource for LockstepMocap {
             .emulator
             .step(now, body, conditions, &mut |bytes, _| server.send(bytes));
         match last {
-            Some(frame) => self.source.poll_after_frame(t_s, frame, LOCKSTEP_BOUND),
-            None => self.source.poll(t_s),
+            Some(frame) if self.misses < MAX_MISSES => {
+                let fix = self.source.poll_after_frame(t_s, frame, LOCKSTEP_BOUND);
+                if self.source.client().last_frame_number() >= Some(frame) {
+                    self.misses = 0;
+                } else {
+                    self.misses += 1;
+                    if self.misses == MAX_MISSES {
+                        tracing::error!(
+                            "motion capture lockstep: frames stopped arriving; no longer waiting"
+                        );
+                    }
+                }
+                fix
+            }
+            _ => self.source.poll(t_s),
         }
     }
 

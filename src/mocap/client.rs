@@ -29,8 +29,28 @@ pub const REQUEST_INTERVAL_S: f64 = 1.0;
 /// A connected server silent this long is connected to again, s.
 pub const SERVER_TIMEOUT_S: f64 = 5.0;
 
-/// The NatNet version dyret speaks (its connect request says so).
+/// The NatNet version dyret speaks: its connect request asks Motive to stream it (Motive honours
+/// the request where it can; the server's description says what it streams, and any 3.x or 4.x is
+/// read).
 pub const CLIENT_VERSION: Version = Version::new(4, 1);
+
+/// Frames at most this far behind the latest are late ones (dropped); farther either way is a
+/// restart of Motive's numbering.
+const FRAME_RESTART_GAP: i64 = 1000;
+
+/// Datagrams read from one socket in one poll at most: a flood cannot hold up the control loop.
+const MAX_DATAGRAMS_PER_POLL: usize = 256;
+
+/// Whether a tracked rigid body's numbers can be a pose: finite, a unit quaternion.
+fn plausible(b: &dyret_firmware_protocol::natnet::RigidBody) -> bool {
+    let finite = b
+        .position
+        .iter()
+        .chain(&b.orientation)
+        .all(|v| v.is_finite());
+    let norm2: f32 = b.orientation.iter().map(|q| q * q).sum();
+    finite && (0.81..=1.21).contains(&norm2)
+}
 
 /// Why the client could not open its sockets.
 #[derive(Debug, Error)]
@@ -194,6 +214,18 @@ impl NatNetClient {
         Ok(s.into())
     }
 
+    /// Back to connecting, as new: a server that went silent may come back as another Motive
+    /// (another project, its frame numbers from 0), so the rigid body is looked up again.
+    fn restart(&mut self) {
+        self.state = ClientState::Connecting;
+        self.last_request_s = None;
+        self.last_frame_number = None;
+        self.rate = RateWindow::default();
+        if matches!(self.selector, RigidBodySelector::Name(_)) {
+            self.body_id = None;
+        }
+    }
+
     /// Where it is in connecting.
     #[must_use]
     pub fn state(&self) -> ClientState {
@@ -233,13 +265,12 @@ impl NatNetClient {
                 .is_some_and(|t| now_s - t > SERVER_TIMEOUT_S)
         {
             tracing::warn!(server = %self.server, "motion capture server silent: connecting again");
-            self.state = ClientState::Connecting;
-            self.last_request_s = None;
+            self.restart();
         }
         self.send_due(now_s);
         let mut buf = std::mem::take(&mut self.buf);
         for from_data in [false, true] {
-            loop {
+            for _ in 0..MAX_DATAGRAMS_PER_POLL {
                 let socket = if from_data {
                     match &self.data {
                         Some(s) => s,
@@ -309,7 +340,7 @@ impl NatNetClient {
     fn send(&mut self, id: u16, payload_len: Option<usize>) {
         let mut out = [0u8; 300];
         let n = match payload_len {
-            None => encode_connect(b"dyret", CLIENT_VERSION, Version::new(0, 0), &mut out),
+            None => encode_connect(b"dyret", CLIENT_VERSION, CLIENT_VERSION, &mut out),
             Some(_) => Packet::encode(id, &[], &mut out),
         };
         match n {
@@ -457,13 +488,16 @@ impl NatNetClient {
             Err(e) => return self.problem(e),
         };
         if let Some(last) = self.last_frame_number {
-            if frame.frame_number <= last && last - frame.frame_number < 1000 {
+            // In i64: frame numbers come off the wire and may be anything.
+            let step = i64::from(frame.frame_number) - i64::from(last);
+            if (-FRAME_RESTART_GAP..=0).contains(&step) {
                 // Late or repeated: a newer frame is already in.
                 return;
             }
-            if frame.frame_number > last {
-                self.dropped += u64::try_from(frame.frame_number - last - 1).unwrap_or(0);
+            if (1..=FRAME_RESTART_GAP).contains(&step) {
+                self.dropped += u64::try_from(step - 1).unwrap_or(0);
             }
+            // A jump farther either way: Motive restarted or jumped; counting starts again.
         }
         self.last_frame_number = Some(frame.frame_number);
         self.frames += 1;
@@ -477,7 +511,17 @@ impl NatNetClient {
             // The body may have a new id: look it up again (frames go on meanwhile).
             self.send(message::REQUEST_MODEL_DEF, Some(0));
         }
-        let body = frame.rigid_body(id);
+        let mut body = frame.rigid_body(id);
+        if body.is_some_and(|b| b.tracking_valid() && !plausible(&b)) {
+            // A tracked body whose numbers cannot be a pose: unreadable, and untracked.
+            self.bad += 1;
+            self.last_error = Some(format!(
+                "frame {}: rigid body {id} with a non-finite position or a quaternion of norm \
+                 far from 1",
+                frame.frame_number
+            ));
+            body = None;
+        }
         let tracked = body.is_some_and(|b| b.tracking_valid());
         let sample = MocapSample {
             frame_number: frame.frame_number,
@@ -502,9 +546,14 @@ impl NatNetClient {
             rigid_body_id: self.body_id,
             frames: self.frames,
             dropped_frames: self.dropped,
-            frame_rate_hz: self.rate.rate_hz,
+            // No frame for two seconds: no rate to speak of.
+            frame_rate_hz: if self.latest.is_some_and(|s| now_s - s.received_s < 2.0) {
+                self.rate.rate_hz
+            } else {
+                0.0
+            },
             latency_ms: self.latest.as_ref().map(|s| s.server_latency_s * 1e3),
-            tracked: self.latest.is_some_and(|s| s.tracked),
+            tracked: self.latest.is_some_and(|s| s.tracked) && self.untracked_s(now_s) < 0.1,
             untracked_ms: self.untracked_s(now_s) * 1e3,
             bad_messages: self.bad,
             last_error: self.last_error.clone(),
@@ -528,5 +577,105 @@ impl NatNetClient {
     #[must_use]
     pub fn server(&self) -> SocketAddr {
         self.server
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dyret_firmware_protocol::natnet::{
+        encode_frame, encode_server_info, FrameContent, RigidBody,
+    };
+
+    /// A client (no server needed: datagrams are handed to it) streaming at 4.1 for body 1.
+    fn streaming() -> NatNetClient {
+        let config = MocapConfig {
+            transport: MocapTransport::Unicast,
+            rigid_body: RigidBodySelector::Id(1),
+            ..MocapConfig::default()
+        };
+        let mut c = NatNetClient::open(&config).unwrap();
+        let mut out = [0u8; 512];
+        let info = ServerInfo {
+            app_name: b"Motive",
+            app_version: [3, 1, 0, 0],
+            natnet_version: Version::new(4, 1),
+            clock_frequency_hz: 1_000_000,
+            data_port: 1511,
+            multicast: false,
+            multicast_group: [239, 255, 42, 99],
+        };
+        let n = encode_server_info(&info, &mut out).unwrap();
+        c.handle(&out[..n], 0.0);
+        assert_eq!(c.state(), ClientState::Streaming);
+        c
+    }
+
+    fn frame(c: &mut NatNetClient, number: i32, body: RigidBody, now_s: f64) {
+        let mut out = [0u8; 512];
+        let bodies = [body];
+        let content = FrameContent {
+            frame_number: number,
+            rigid_bodies: &bodies,
+            timestamp_s: 0.0,
+            mid_exposure_ticks: 0,
+            data_received_ticks: 0,
+            transmit_ticks: 2000,
+            params: 0,
+        };
+        let n = encode_frame(&content, Version::new(4, 1), &mut out).unwrap();
+        c.handle(&out[..n], now_s);
+    }
+
+    fn body(position: [f32; 3], orientation: [f32; 4]) -> RigidBody {
+        RigidBody {
+            id: 1,
+            position,
+            orientation,
+            mean_error: 0.0,
+            params: 1,
+        }
+    }
+
+    #[test]
+    fn frame_numbers_from_the_wire_never_overflow_and_late_frames_are_dropped() {
+        let mut c = streaming();
+        let ok = body([0.0, 0.4, 0.0], [0.0, 0.0, 0.0, 1.0]);
+        frame(&mut c, 5, ok, 0.0);
+        frame(&mut c, i32::MIN, ok, 0.01);
+        frame(&mut c, i32::MAX, ok, 0.02);
+        frame(&mut c, -1, ok, 0.03);
+        assert_eq!(c.last_frame_number(), Some(-1));
+        // A gap of 3 frames, then a late one.
+        frame(&mut c, 3, ok, 0.04);
+        frame(&mut c, 2, ok, 0.05);
+        assert_eq!(c.last_frame_number(), Some(3));
+        let h = c.health(0.05);
+        assert_eq!(h.dropped_frames, 3, "{h:?}");
+        assert_eq!(h.latency_ms, Some(2.0));
+    }
+
+    #[test]
+    fn a_tracked_body_that_cannot_be_a_pose_is_unreadable_and_untracked() {
+        let mut c = streaming();
+        frame(&mut c, 1, body([0.0, 0.4, 0.0], [0.0, 0.0, 0.0, 1.0]), 0.0);
+        assert!(c.latest_tracked().is_some());
+        for (n, bad) in [
+            body([f32::NAN, 0.4, 0.0], [0.0, 0.0, 0.0, 1.0]),
+            body([0.0, 0.4, 0.0], [0.0, 0.0, 0.0, 0.0]),
+            body([0.0, 0.4, 0.0], [0.0, f32::INFINITY, 0.0, 1.0]),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            frame(&mut c, 2 + n as i32, bad, 0.01);
+            assert!(!c.latest().unwrap().tracked);
+        }
+        let h = c.health(0.2);
+        assert_eq!(h.bad_messages, 3);
+        assert!(!h.tracked);
+        assert!(h.untracked_ms > 150.0);
+        // The pose kept is the last good one.
+        assert_eq!(c.latest_tracked().unwrap().frame_number, 1);
     }
 }

@@ -144,7 +144,13 @@ impl MotiveEmulator {
         conditions: MocapConditions,
         send: &mut dyn FnMut(&[u8], i32),
     ) -> Option<i32> {
-        let period = Duration::from_secs_f64(1.0 / self.config.rate_hz.max(1.0));
+        // 1 Hz to 10 kHz: a rate of 0, infinity or NaN must not stop the step.
+        let rate = if self.config.rate_hz.is_finite() {
+            self.config.rate_hz.clamp(1.0, 10_000.0)
+        } else {
+            100.0
+        };
+        let period = Duration::from_secs_f64(1.0 / rate);
         while self.next_capture <= now {
             self.next_capture = self.next_capture.after(period);
             if self.next_capture.after(period) < now {

@@ -70,6 +70,10 @@ use modes::{EvalRun, Job, JobKind, Mode, Walk};
 /// Holding the start pose before an evaluation's walk (after the reset), s.
 pub const SETTLE_S: f64 = 0.5;
 
+/// A measured walk that meets the geofence within this long of its start started there: a
+/// position fault, not a score, s.
+pub const GEOFENCE_START_S: f64 = 0.5;
+
 /// After the simulated world is reset: how long a tilt is not a fall, s (the IMU's latest
 /// sample may be from before the reset).
 pub const FALL_GRACE_S: f64 = 0.2;
@@ -148,13 +152,9 @@ fn ticks_to_s(period: Duration, ticks: u64) -> f64 {
     Duration::from_nanos(u64::try_from(ns).unwrap_or(u64::MAX)).as_secs_f64()
 }
 
-/// Seconds as milliseconds for the status (JSON has no infinity: never seen is −1).
-fn finite_ms(s: f64) -> f64 {
-    if s.is_finite() {
-        s * 1e3
-    } else {
-        -1.0
-    }
+/// Seconds as milliseconds for the status; none for never (infinite).
+fn finite_ms(s: f64) -> Option<f64> {
+    s.is_finite().then_some(s * 1e3)
 }
 
 /// Whether every joint of `present` is within 0.05 rad of `goal` (arrived at a pose).
@@ -286,18 +286,53 @@ impl ControlCore {
         self.position.and_then(|f| f.pose)
     }
 
-    /// During an evaluation's walk that ends at a distance (its position source matters): a
-    /// fix too old or a body untracked too long is a position fault; a motion-captured trunk
-    /// near the geofence's edge ends the walk where it stands.
+    /// During a walk: a motion-captured trunk near the geofence's edge ends the walk where it
+    /// stands (an evaluation's that starts there is a position fault); during an evaluation's
+    /// walk that ends at a distance (its position source matters) a reading too late or a body
+    /// untracked too long is a position fault.
     fn check_position(&mut self, io: &mut dyn RobotPort) {
         let Mode::Walking(w) = &self.mode else {
             return;
         };
+        let Some(t0) = w.t0_tick else {
+            return;
+        };
         let measured = w.eval.as_ref().is_some_and(|e| e.distance_m.is_some());
-        if !measured || w.t0_tick.is_none() {
+        let walked_s = ticks_to_s(self.period, self.tick_no - t0);
+        let m = &self.config.mocap;
+        let fenced = self.position.and_then(|f| {
+            f.pose.filter(|p| {
+                f.source == PositionSourceKind::MotionCapture
+                    && !m.inside_geofence(p.position_m[0], p.position_m[1])
+            })
+        });
+        if let Some(p) = fenced {
+            if measured && walked_s < GEOFENCE_START_S {
+                // Placed at the fence: not a walk worth scoring.
+                let fault = Fault::OutsideGeofence {
+                    x_m: p.position_m[0],
+                    y_m: p.position_m[1],
+                    margin_m: m.geofence_margin_m,
+                };
+                self.fault(fault, io);
+                return;
+            }
+            let detail = format!(
+                "the trunk came within {} m of the geofence's edge at ({:.2}, {:.2}) m: walk \
+                 stopped and held",
+                m.geofence_margin_m, p.position_m[0], p.position_m[1]
+            );
+            self.emit(Event::Warning {
+                detail: detail.clone(),
+            });
+            self.end_walk_with("geofence", None);
+            self.hold_rad = io.last_goal_rad();
+            self.set_mode(Mode::Holding, &detail);
             return;
         }
-        let m = &self.config.mocap;
+        if !measured {
+            return;
+        }
         let fault = match self.position {
             None => Some(Fault::PositionLost {
                 lost_ms: f64::INFINITY,
@@ -317,24 +352,6 @@ impl ControlCore {
         };
         if let Some(fault) = fault {
             self.fault(fault, io);
-            return;
-        }
-        let fenced = self.position.is_some_and(|f| {
-            f.source == PositionSourceKind::MotionCapture
-                && f.pose
-                    .is_some_and(|p| !m.inside_geofence(p.position_m[0], p.position_m[1]))
-        });
-        if fenced {
-            let detail = format!(
-                "the trunk came within {} m of the geofence's edge: walk stopped and held",
-                m.geofence_margin_m
-            );
-            self.emit(Event::Warning {
-                detail: detail.clone(),
-            });
-            self.end_walk_with("geofence", None);
-            self.hold_rad = io.last_goal_rad();
-            self.set_mode(Mode::Holding, &detail);
         }
     }
 
@@ -932,7 +949,7 @@ impl ControlCore {
                 source: f.source,
                 pose: f.pose,
                 heading_deg: f.pose.map(|p| p.heading_rad().to_degrees()),
-                age_ms: finite_ms(f.age_s),
+                latency_ms: finite_ms(f.age_s),
                 untracked_ms: finite_ms(f.untracked_s),
                 mocap: None,
             }),

@@ -1100,3 +1100,36 @@ fn a_motion_captured_trunk_near_the_geofence_ends_the_walk_held_and_scored() {
     let end = rx.try_recv().expect("ended").expect("done");
     assert_eq!(end.samples.last().unwrap().forward_m, Some(1.9));
 }
+
+#[test]
+fn an_evaluation_that_starts_at_the_geofence_is_a_position_fault_and_a_manual_walk_is_fenced_too() {
+    let mut rig = Rig::new();
+    rig.position = Some(mocap_at(1.8, 0.0));
+    let (c, rx) = run_measured_evaluation(1);
+    rig.command(c).unwrap();
+    rig.ticks(50 + 2);
+    match rx.try_recv() {
+        Ok(Err(EvalFault::PositionUnavailable { reason })) => {
+            assert!(
+                reason.contains("place the robot inside the fence"),
+                "{reason}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(rig.state(), RobotState::Holding);
+    // `dyret walk` with motion capture: stopped at the fence, held.
+    let mut rig = Rig::new();
+    rig.position = Some(mocap_at(0.0, 0.0));
+    rig.command(Command::Walk {
+        gait: Box::new(gait()),
+        complexity: 0.3,
+        duration_s: 30.0,
+    })
+    .unwrap();
+    rig.ticks(100);
+    assert_eq!(rig.state(), RobotState::Walking);
+    rig.position = Some(mocap_at(0.0, -1.9));
+    rig.ticks(1);
+    assert_eq!(rig.state(), RobotState::Holding);
+}
