@@ -122,8 +122,10 @@ fn start_up_rests_then_the_default_gait_walks_forward_for_30_s() {
     assert_eq!(reason, "done");
     assert!(elapsed >= 29.9);
     assert!(y1 - y0 > 0.15, "walked {} m", y1 - y0);
+    // The loop ran the walk's 3000 ticks (the snapshot read at the walk's end may be the one the
+    // change to holding published, before that tick was counted).
     let s = status(&d);
-    assert!(s.timing.ticks > 3000, "{:?}", s.timing);
+    assert!(s.timing.ticks >= 3000, "{:?}", s.timing);
     d.shutdown();
 }
 

@@ -44,6 +44,10 @@ pub struct BenchArgs {
     /// rapier's semi-implicit Coriolis term instead of the default explicit one.
     #[arg(long)]
     pub implicit_coriolis: bool,
+    /// The simulator without its sensor noise and randomisation (friction draw, parameter
+    /// spread), as before they existed: to compare figures with and without them.
+    #[arg(long)]
+    pub no_noise: bool,
     /// Print one JSON line instead of the text report.
     #[arg(long)]
     pub json: bool,
@@ -210,6 +214,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         world.joint_model = m.into();
     }
     world.explicit_coriolis = !args.implicit_coriolis;
+    world.noise = !args.no_noise;
     // Refuse a bad step before timing anything.
     PhysicsPlant::dyret(world.clone()).context("the physics world")?;
     let worlds = args

@@ -44,6 +44,10 @@ pub struct FidelityArgs {
     /// `WorldConfig::explicit_coriolis`).
     #[arg(long)]
     pub implicit_coriolis: bool,
+    /// The simulator without its sensor noise and randomisation (friction draw, parameter
+    /// spread), as before they existed: to compare figures with and without them.
+    #[arg(long)]
+    pub no_noise: bool,
     /// Print one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -78,10 +82,11 @@ fn gaits(n: usize, seed: u64, complexities: &[f64]) -> Vec<Gait> {
         .collect()
 }
 
-fn world_at(dt_ms: f64, implicit_coriolis: bool) -> WorldConfig {
+fn world_at(dt_ms: f64, implicit_coriolis: bool, noise: bool) -> WorldConfig {
     WorldConfig {
         dt_s: dt_ms / 1000.0,
         explicit_coriolis: !implicit_coriolis,
+        noise,
         ..WorldConfig::default()
     }
 }
@@ -217,7 +222,7 @@ pub fn run(args: &FidelityArgs) -> anyhow::Result<()> {
         anyhow::bail!("--complexity {:?}: expected values in 0–1", args.complexity);
     }
     let gaits = gaits(args.gaits, args.seed, &args.complexity);
-    let world = |dt_ms| world_at(dt_ms, args.implicit_coriolis);
+    let world = |dt_ms| world_at(dt_ms, args.implicit_coriolis, !args.no_noise);
     let reference = walks(world(args.reference_dt_ms), &gaits, args.seconds)?;
     let ref_d: Vec<f64> = reference.iter().map(|r| r.0).collect();
     let mut rows = Vec::new();

@@ -84,6 +84,8 @@ type V = nalgebra::Vector3<f64>;
 
 /// Mixed into an evaluation's key for the stream of its foot friction.
 const FRICTION_STREAM: u64 = 0xF00D_F1C7;
+/// The random stream of an evaluation's parameter spread (mixed with its key).
+const SPREAD_STREAM: u64 = 0x5EED_5B8E;
 
 /// When the robot counts as fallen.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -170,6 +172,44 @@ pub struct WorldConfig {
     /// independent (their result then depends on the order and the thread count) and only a
     /// single sequential world reproduces a run.
     pub carry_temperatures: bool,
+    /// How much each evaluation's robot differs from the description (with [`Self::noise`]
+    /// on), drawn from the evaluation's key at its canonical reset, as one robot's servos and
+    /// parts differ from their datasheets and from each other.
+    pub spread: ParameterSpread,
+}
+
+/// Relative spreads of the simulated robot's physical parameters: each factor is drawn
+/// uniformly from `1 ± spread` per evaluation. This project's assumption of manufacturing
+/// tolerances, not measured figures (see `docs/sim-realism.md`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParameterSpread {
+    /// Each servo's stall torque, and with it its torque constant (the stall current stays):
+    /// the torque a current gives and the most torque it has.
+    pub servo_torque: f64,
+    /// Each servo's position P gain (how much PWM an error asks for): one servo's controller
+    /// and motor driver against another's.
+    pub servo_gain: f64,
+    /// Each link's mass and inertia (the trunk; each leg part, alike on the four legs).
+    pub link_mass: f64,
+}
+
+impl ParameterSpread {
+    /// No spread: the description's robot.
+    pub const NONE: Self = Self {
+        servo_torque: 0.0,
+        servo_gain: 0.0,
+        link_mass: 0.0,
+    };
+}
+
+impl Default for ParameterSpread {
+    fn default() -> Self {
+        Self {
+            servo_torque: 0.05,
+            servo_gain: 0.05,
+            link_mass: 0.03,
+        }
+    }
 }
 
 impl Default for WorldConfig {
@@ -191,6 +231,7 @@ impl Default for WorldConfig {
             noise: true,
             foot_friction_range: Some([0.7, 1.5]),
             carry_temperatures: false,
+            spread: ParameterSpread::default(),
         }
     }
 }
@@ -203,6 +244,12 @@ pub enum WorldError {
     BadStep {
         /// The rejected step.
         dt_s: f64,
+    },
+    /// A parameter spread outside 0–50 %.
+    #[error("parameter spread {spread}: expected 0 to less than 0.5")]
+    BadSpread {
+        /// The rejected spread.
+        spread: f64,
     },
     /// The foot friction range is not `0 ≤ low ≤ high` (finite).
     #[error("foot friction range {low}..{high}: expected 0 <= low <= high")]
@@ -273,6 +320,8 @@ pub struct PhysicsPlant {
     jitter_seed: u64,
     /// The present evaluation's noise key (set by the canonical reset), for the devices.
     noise_key: Option<u64>,
+    /// The description as given: each evaluation's spread of masses is drawn from it.
+    base_desc: RobotDescription,
 }
 
 /// An f64 vector (or the description's array) as rapier's f32 vector.
@@ -303,6 +352,12 @@ impl PhysicsPlant {
                 return Err(WorldError::BadFrictionRange { low, high });
             }
         }
+        let s = config.spread;
+        for spread in [s.servo_torque, s.servo_gain, s.link_mass] {
+            if !(0.0..0.5).contains(&spread) {
+                return Err(WorldError::BadSpread { spread });
+            }
+        }
         let ambient = config.thermal.ambient_c;
         let servos = std::array::from_fn(|i| {
             // `validate` guarantees every joint names a known servo.
@@ -321,6 +376,7 @@ impl PhysicsPlant {
         let rig = Rig::build(&desc, &config, &pose, ext);
         let step_ns = (config.dt_s * 1e9).round() as u64;
         let mut plant = Self {
+            base_desc: desc.clone(),
             desc,
             config,
             rig,
@@ -402,8 +458,10 @@ impl PhysicsPlant {
         for s in &mut self.servos {
             let command = s.command;
             let temperature = s.temperature_c;
+            let gain = s.gain_scale;
             *s = Servo::new(s.spec, temperature);
             s.command = command;
+            s.gain_scale = gain;
         }
         self.pending_ns = 0;
         self.fallen = false;
@@ -432,6 +490,9 @@ impl PhysicsPlant {
                 low
             };
         }
+        if self.config.noise && self.config.spread != ParameterSpread::NONE {
+            self.draw_spread();
+        }
         if !self.config.carry_temperatures {
             let ambient = self.config.thermal.ambient_c;
             for s in &mut self.servos {
@@ -442,9 +503,64 @@ impl PhysicsPlant {
         self.reset_to(pose);
     }
 
+    /// This evaluation's robot: every servo's stall torque (torque constant) and P gain, and
+    /// every link's mass and inertia, scaled by factors drawn in `1 ± spread` from the
+    /// evaluation's own stream (so the other draws stay as they were).
+    fn draw_spread(&mut self) {
+        let mut rng = ChaCha8Rng::seed_from_u64(mix_seeds(self.jitter_seed, SPREAD_STREAM));
+        let s = self.config.spread;
+        let mut factor = |spread: f64| {
+            if spread > 0.0 {
+                1.0 + rng.random_range(-spread..=spread)
+            } else {
+                1.0
+            }
+        };
+        for (i, servo) in self.servos.iter_mut().enumerate() {
+            let mut spec = self
+                .base_desc
+                .servo(i % 3)
+                .copied()
+                .unwrap_or(self.base_desc.servos.mx106);
+            spec.stall_torque_nm *= factor(s.servo_torque);
+            servo.spec = spec;
+            servo.gain_scale = factor(s.servo_gain);
+        }
+        let friction = self.desc.contact.foot_friction;
+        let mut desc = self.base_desc.clone();
+        let scale = |m: &mut BodyMass, f: f64| {
+            m.mass_kg *= f;
+            for i in &mut m.inertia_kg_m2 {
+                *i *= f;
+            }
+        };
+        scale(&mut desc.trunk.mass, factor(s.link_mass));
+        let l = &mut desc.leg;
+        for part in [
+            &mut l.coxa_servo,
+            &mut l.coxa,
+            &mut l.femur_upper,
+            &mut l.femur_lower,
+            &mut l.tibia_upper,
+            &mut l.tibia_lower,
+        ] {
+            scale(part, factor(s.link_mass));
+        }
+        desc.contact.foot_friction = friction;
+        self.desc = desc;
+    }
+
     /// Simulated time since construction (resets do not rewind it).
     pub fn time(&self) -> SimTime {
         self.time
+    }
+
+    /// Servo `joint`'s stall torque in force (N·m, this evaluation's draw) and its P gain
+    /// against the nominal.
+    pub fn servo_parameters(&self, joint: usize) -> Option<(f64, f64)> {
+        self.servos
+            .get(joint)
+            .map(|s| (s.spec.stall_torque_nm, s.gain_scale))
     }
 
     /// The foot–floor friction coefficient in force (this evaluation's draw, or the

@@ -52,6 +52,8 @@ pub(crate) struct Servo {
     /// Motor torque applied during the last step, N·m.
     pub torque_nm: f64,
     pub temperature_c: f64,
+    /// This servo's P gain against the nominal (its controller's spread), 1 nominally.
+    pub gain_scale: f64,
 }
 
 /// What the joint's motor constraint must do for one step.
@@ -83,6 +85,7 @@ impl Servo {
             integral: 0.0,
             torque_nm: 0.0,
             temperature_c: ambient_c,
+            gain_scale: 1.0,
         }
     }
 
@@ -126,7 +129,7 @@ impl Servo {
         let err_ticks = (self.setpoint_rad - position_rad) * TICKS_PER_RAD;
         let derr_ticks_cycle =
             (self.setpoint_vel_rad_s - velocity_rad_s) * TICKS_PER_RAD * CONTROL_CYCLE_S;
-        let kp = f64::from(c.p_gain_raw) / 128.0;
+        let kp = f64::from(c.p_gain_raw) / 128.0 * self.gain_scale;
         let ki = f64::from(c.i_gain_raw) / 65536.0;
         let kd = f64::from(c.d_gain_raw) / 16.0;
         if ki > 0.0 {

@@ -535,3 +535,77 @@ fn a_stalled_servo_still_reaches_the_stop_temperature() {
         assert!(seconds < 60, "{t} °C after {seconds} s");
     }
 }
+
+#[test]
+fn each_evaluation_draws_its_servos_and_masses_from_its_key_within_the_spread() {
+    let pose = StartPose {
+        joints_rad: RobotDescription::dyret().default_pose_rad,
+        tilt_rad: [0.0; 2],
+    };
+    let nominal = RobotDescription::dyret();
+    let robot_of = |config: WorldConfig, key: u64| {
+        let mut p = PhysicsPlant::dyret(config).unwrap();
+        p.reset_canonical(&pose, key);
+        let servos: Vec<(f64, f64)> = (0..12).map(|j| p.servo_parameters(j).unwrap()).collect();
+        let d = p.description();
+        (
+            servos,
+            d.trunk.mass.mass_kg,
+            d.leg.femur_lower.mass_kg,
+            p.foot_friction(),
+        )
+    };
+    let a = robot_of(WorldConfig::default(), 5);
+    assert_eq!(
+        a,
+        robot_of(WorldConfig::default(), 5),
+        "same key, same robot"
+    );
+    let b = robot_of(WorldConfig::default(), 6);
+    assert_ne!(a.0, b.0, "another key, other servos");
+    for (j, (torque, gain)) in a.0.iter().enumerate() {
+        let spec = nominal.servo(j % 3).unwrap().stall_torque_nm;
+        assert!((torque / spec - 1.0).abs() <= 0.05 + 1e-12, "{j}: {torque}");
+        assert!((gain - 1.0).abs() <= 0.05 + 1e-12, "{j}: {gain}");
+        assert_ne!(*gain, 1.0);
+    }
+    assert!((a.1 / nominal.trunk.mass.mass_kg - 1.0).abs() <= 0.03 + 1e-12);
+    assert_ne!(a.1, nominal.trunk.mass.mass_kg);
+    assert!((a.2 / nominal.leg.femur_lower.mass_kg - 1.0).abs() <= 0.03 + 1e-12);
+    // The spread does not compound over resets: the draw of key 5 again after key 6.
+    let mut p = PhysicsPlant::dyret(WorldConfig::default()).unwrap();
+    p.reset_canonical(&pose, 6);
+    p.reset_canonical(&pose, 5);
+    assert_eq!(p.description().trunk.mass.mass_kg, a.1);
+    assert_eq!(p.foot_friction(), a.3, "the friction draw is kept");
+    // Noise off, or no spread: the description's robot.
+    for config in [
+        WorldConfig {
+            noise: false,
+            ..WorldConfig::default()
+        },
+        WorldConfig {
+            spread: ParameterSpread::NONE,
+            ..WorldConfig::default()
+        },
+    ] {
+        let (servos, trunk, _, _) = robot_of(config, 5);
+        assert_eq!(trunk, nominal.trunk.mass.mass_kg);
+        for (j, (torque, gain)) in servos.iter().enumerate() {
+            assert_eq!(*torque, nominal.servo(j % 3).unwrap().stall_torque_nm);
+            assert_eq!(*gain, 1.0);
+        }
+    }
+    // A spread of 50 % or more is refused.
+    let bad = WorldConfig {
+        spread: ParameterSpread {
+            servo_gain: 0.5,
+            ..ParameterSpread::default()
+        },
+        ..WorldConfig::default()
+    };
+    assert!(matches!(
+        PhysicsPlant::dyret(bad),
+        Err(WorldError::BadSpread { .. })
+    ));
+}
