@@ -25,8 +25,9 @@ fn main() -> anyhow::Result<()> {
     let mut tilts = Vec::new();
     let mut falls = 0;
     for dir in &dirs {
-        let config: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(dir.join("config.json")).context("config.json")?)?;
+        let config: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(dir.join("config.json")).context("config.json")?,
+        )?;
         let complexity = config["complexity"].as_f64().context("complexity")?;
         let summary: serde_json::Value =
             serde_json::from_slice(&std::fs::read(dir.join("summary.json")).context("summary")?)?;
