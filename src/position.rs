@@ -30,7 +30,7 @@ pub struct PositionFix {
     pub pose: Option<BodyPose>,
     /// The latency of the source's latest reading (capture to transmission, for motion
     /// capture), s.
-    pub age_s: f64,
+    pub latency_s: f64,
     /// How long the body has been untracked or silent (0 while it is tracked), s.
     pub untracked_s: f64,
 }
@@ -42,7 +42,7 @@ impl PositionFix {
         Self {
             source: kind,
             pose: None,
-            age_s: f64::INFINITY,
+            latency_s: f64::INFINITY,
             untracked_s: f64::INFINITY,
         }
     }
@@ -54,7 +54,7 @@ impl PositionFix {
             source: PositionSourceKind::SimGroundTruth,
             untracked_s: if pose.is_some() { 0.0 } else { f64::INFINITY },
             pose,
-            age_s: 0.0,
+            latency_s: 0.0,
         }
     }
 }

@@ -48,7 +48,7 @@ impl MocapSource {
         PositionFix {
             source: PositionSourceKind::MotionCapture,
             pose: self.client.latest_tracked().and_then(|s| s.pose),
-            age_s: self
+            latency_s: self
                 .client
                 .latest()
                 .map_or(f64::INFINITY, |s| s.server_latency_s),

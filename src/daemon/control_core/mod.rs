@@ -344,8 +344,8 @@ impl ControlCore {
                     limit_ms: m.max_dropout_ms,
                 })
             }
-            Some(f) if f.age_s * 1e3 > m.max_latency_ms => Some(Fault::PositionLate {
-                latency_ms: f.age_s * 1e3,
+            Some(f) if f.latency_s * 1e3 > m.max_latency_ms => Some(Fault::PositionLate {
+                latency_ms: f.latency_s * 1e3,
                 limit_ms: m.max_latency_ms,
             }),
             Some(_) => None,
@@ -949,7 +949,7 @@ impl ControlCore {
                 source: f.source,
                 pose: f.pose,
                 heading_deg: f.pose.map(|p| p.heading_rad().to_degrees()),
-                latency_ms: finite_ms(f.age_s),
+                latency_ms: finite_ms(f.latency_s),
                 untracked_ms: finite_ms(f.untracked_s),
                 mocap: None,
             }),

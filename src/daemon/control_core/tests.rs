@@ -992,14 +992,14 @@ fn mocap_at(x: f64, y: f64) -> PositionFix {
             position_m: [x, y, 0.4],
             orientation: [1.0, 0.0, 0.0, 0.0],
         }),
-        age_s: 0.004,
+        latency_s: 0.004,
         untracked_s: 0.0,
     }
 }
 
 #[test]
 fn a_lost_or_late_position_during_a_measured_walk_is_a_position_fault_and_the_robot_holds() {
-    for (untracked_s, age_s, expect) in
+    for (untracked_s, latency_s, expect) in
         [(0.25, 0.004, "position lost"), (0.0, 0.08, "position late")]
     {
         let mut rig = Rig::new();
@@ -1011,14 +1011,14 @@ fn a_lost_or_late_position_during_a_measured_walk_is_a_position_fault_and_the_ro
         // Within the limits (200 ms, 50 ms): no fault.
         rig.position = Some(PositionFix {
             untracked_s: 0.15,
-            age_s: 0.03,
+            latency_s: 0.03,
             ..mocap_at(0.0, 0.0)
         });
         rig.ticks(5);
         assert!(rx.try_recv().is_err(), "within the limits");
         rig.position = Some(PositionFix {
             untracked_s,
-            age_s,
+            latency_s,
             ..mocap_at(0.0, 0.0)
         });
         rig.ticks(1);
