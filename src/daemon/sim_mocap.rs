@@ -111,11 +111,6 @@ impl LockstepMocap {
         }
         Ok(lockstep)
     }
-
-    /// The emulated server's command address.
-    pub fn server_addr(&self) -> Option<SocketAddr> {
-        self.server.command_addr()
-    }
 }
 
 impl PositionSource for LockstepMocap {

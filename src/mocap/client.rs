@@ -250,12 +250,6 @@ impl NatNetClient {
         self.latest_tracked
     }
 
-    /// When the client was first polled (its owner's clock), s.
-    #[must_use]
-    pub fn started_s(&self) -> Option<f64> {
-        self.started_s
-    }
-
     /// Sends what is due and reads every datagram waiting, at `now_s` on its owner's clock.
     pub fn poll(&mut self, now_s: f64) {
         self.started_s.get_or_insert(now_s);
@@ -337,11 +331,13 @@ impl NatNetClient {
         false
     }
 
-    fn send(&mut self, id: u16, payload_len: Option<usize>) {
+    /// Sends message `id` to the server: the connect request, or a request without payload.
+    fn send(&mut self, id: u16) {
         let mut out = [0u8; 300];
-        let n = match payload_len {
-            None => encode_connect(b"dyret", CLIENT_VERSION, CLIENT_VERSION, &mut out),
-            Some(_) => Packet::encode(id, &[], &mut out),
+        let n = if id == message::CONNECT {
+            encode_connect(b"dyret", CLIENT_VERSION, CLIENT_VERSION, &mut out)
+        } else {
+            Packet::encode(id, &[], &mut out)
         };
         match n {
             Ok(n) => {
@@ -358,11 +354,11 @@ impl NatNetClient {
         let due = |last: Option<f64>| last.is_none_or(|t| now_s - t >= REQUEST_INTERVAL_S);
         match self.state {
             ClientState::Connecting if due(self.last_request_s) => {
-                self.send(message::CONNECT, None);
+                self.send(message::CONNECT);
                 self.last_request_s = Some(now_s);
             }
             ClientState::FindingBody if due(self.last_request_s) => {
-                self.send(message::REQUEST_MODEL_DEF, Some(0));
+                self.send(message::REQUEST_MODEL_DEF);
                 self.last_request_s = Some(now_s);
             }
             _ => {}
@@ -371,7 +367,7 @@ impl NatNetClient {
             && self.state != ClientState::Connecting
             && due(self.last_keepalive_s)
         {
-            self.send(message::KEEP_ALIVE, Some(0));
+            self.send(message::KEEP_ALIVE);
             self.last_keepalive_s = Some(now_s);
         }
     }
@@ -509,7 +505,7 @@ impl NatNetClient {
         self.rate.count += 1;
         if frame.models_changed() && matches!(self.selector, RigidBodySelector::Name(_)) {
             // The body may have a new id: look it up again (frames go on meanwhile).
-            self.send(message::REQUEST_MODEL_DEF, Some(0));
+            self.send(message::REQUEST_MODEL_DEF);
         }
         let mut body = frame.rigid_body(id);
         if body.is_some_and(|b| b.tracking_valid() && !plausible(&b)) {

@@ -115,11 +115,6 @@ impl MotiveServer {
         })
     }
 
-    /// The command port's address.
-    pub fn command_addr(&self) -> Option<SocketAddr> {
-        self.command.local_addr().ok()
-    }
-
     /// Sends one frame datagram to the group, or to every connected client.
     pub fn send(&self, datagram: &[u8]) {
         if let Some((socket, to)) = &self.multicast {
@@ -135,14 +130,6 @@ impl MotiveServer {
         for c in clients.iter() {
             let _ = self.command.send_to(datagram, c);
         }
-    }
-
-    /// The clients that connected (unicast destinations).
-    pub fn clients(&self) -> Vec<SocketAddr> {
-        self.clients
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
-            .clone()
     }
 }
 
