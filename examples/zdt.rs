@@ -49,6 +49,10 @@ struct Args {
     /// Turn on SBX crossover with this pair probability (off by default).
     #[arg(long)]
     sbx: Option<f64>,
+    /// Let the run evaluate a genotype it has bred before (by default a repeated child is
+    /// mutated again).
+    #[arg(long)]
+    allow_repeats: bool,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -72,13 +76,20 @@ fn main() -> anyhow::Result<()> {
             probability,
             ..SbxConfig::default()
         }),
+        unique_genotypes: !args.allow_repeats,
     };
     if args.evaluations < args.pop as u64 {
         bail!("the budget must cover at least the initial population");
     }
     let mut engine = Nsga2::new(cfg.clone(), args.seed)?;
+    let mut seen = std::collections::HashSet::new();
+    let mut repeated = 0u64;
     while engine.evaluations() + args.pop as u64 <= args.evaluations {
         for c in engine.ask() {
+            let bits: Vec<u64> = c.genotype.iter().map(|g| g.to_bits()).collect();
+            if !seen.insert(bits) {
+                repeated += 1;
+            }
             let [f1, f2] = problem
                 .evaluate(&c.genotype)
                 .context("evaluating a genotype")?;
@@ -100,7 +111,10 @@ fn main() -> anyhow::Result<()> {
         "gene_prob": cfg.mutation.gene_probability,
         "bounds": cfg.mutation.bounds,
         "sbx": args.sbx,
+        "unique_genotypes": cfg.unique_genotypes,
         "evaluations": engine.evaluations(),
+        "repeated_evaluations": repeated,
+        "redrawn_children": engine.redrawn(),
         "generations": engine.generation(),
         "front_size": front.len(),
         "hypervolume": hypervolume,

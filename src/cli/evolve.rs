@@ -84,6 +84,9 @@ pub struct EvolveArgs {
     /// simulator); the experiment id ends in `-nonoise`.
     #[arg(long)]
     pub no_noise: bool,
+    /// The evolutionary operators.
+    #[command(flatten)]
+    pub operators: super::operators::OperatorArgs,
 }
 
 /// `--position-source`.
@@ -158,6 +161,7 @@ fn default_id(args: &EvolveArgs, prefix: &str) -> String {
     if args.no_noise {
         id.push_str("-nonoise");
     }
+    id.push_str(&args.operators.id_suffix());
     id
 }
 
@@ -173,6 +177,7 @@ pub(super) fn build_config(
     config.morphology = args.morphology;
     config.evaluation.timeout_s = args.timeout_s;
     config.sim_noise = !args.no_noise;
+    args.operators.apply(&mut config);
     config.description = description.into();
     config.validate().context("the experiment's settings")?;
     Ok(config)

@@ -1,9 +1,10 @@
-//! `dyret grid`: the paper's simulation study (§4.2) — every complexity × budget × run as its
-//! own experiment directory under `--out`, run on the simulated robot, resumable, with a
+//! `dyret grid`: the paper's simulation study (§4.2) — every complexity × run as its own
+//! experiment directory under `--out`, run once to the largest budget and read at every budget
+//! along the way (as the paper read its runs), on the simulated robot, resumable, with a
 //! progress bar. See `docs/grid.md`.
 //!
 //! Threads: the experiments are independent, so the pool of `--threads` workers takes whole
-//! experiments, longest budget first (each then evaluates sequentially, one world per worker:
+//! experiments, largest population first (each then evaluates sequentially, one world per worker:
 //! no idle thread inside a generation). When fewer experiments are left than workers, each one
 //! gets the spare threads for its generations ([`ParallelSimEvaluator`]). Either way every
 //! experiment's result is a pure function of its configuration, so the thread count changes
@@ -31,18 +32,25 @@ pub struct GridArgs {
     /// Gait complexities, comma-separated, each a fraction in [0, 1] (0–100 %).
     #[arg(long, value_delimiter = ',', required = true, value_parser = super::values::complexity)]
     pub complexities: Vec<f64>,
-    /// Evaluation budgets, comma-separated (each a multiple of every complexity's population).
+    /// Evaluation budgets, comma-separated, read along each run: every (complexity, run) runs
+    /// once to the largest and its population is recorded when each is spent (each a multiple
+    /// of every complexity's population).
     #[arg(long, value_delimiter = ',', required = true)]
     pub budgets: Vec<u64>,
-    /// Runs (independent seeds) per complexity and budget.
+    /// Runs per complexity.
     #[arg(long)]
     pub runs: u64,
     /// Worker threads (0: all cores). The results are the same for any number.
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
-    /// Base seed; run `r` uses a seed derived from it and `r` (the same for every cell).
+    /// Base seed. Every (complexity, run) gets its own seed derived from it (independent
+    /// samples); with --paired, run `r` has the same seed at every complexity.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// A paired design: run `r` uses the same seed (the same initial population) at every
+    /// complexity, and the report's tests are blocked by run.
+    #[arg(long)]
+    pub paired: bool,
     /// State directory holding the grid's experiment directories.
     #[arg(long = "state-dir", visible_alias = "out", value_name = "DIR")]
     pub out: PathBuf,
@@ -59,12 +67,22 @@ pub struct GridArgs {
     /// Delete a finished experiment's per-evaluation sample files (`evaluations/`, ≈ 0.75 MB
     /// per evaluation in simulation); the journal and summary keep every result, and the
     /// journal's sample file names then point at nothing. Also applied to experiments that
-    /// finished before. Without it the full paper study needs ≈ 29 GB of disk.
+    /// finished before. Without it the full paper study needs ≈ 1.7 TB of disk.
     #[arg(long)]
     pub discard_samples: bool,
+    /// Print what the grid would run — experiments, evaluations, and the core-hours and disk
+    /// estimated from evaluations measured now on this machine — and run nothing.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// With --dry-run: evaluations measured per complexity for the estimate.
+    #[arg(long, default_value_t = 6, requires = "dry_run")]
+    pub sample_evaluations: usize,
+    /// The evolutionary operators.
+    #[command(flatten)]
+    pub operators: super::operators::OperatorArgs,
 }
 
-/// The seed of run `run` of a grid with base seed `base` (splitmix64 of the pair).
+/// splitmix64 of the pair: the seed of run `run` of a grid with base seed `base` (`--paired`).
 pub fn run_seed(base: u64, run: u64) -> u64 {
     let mut z = base
         .wrapping_mul(0x9E37_79B9_7F4A_7C15)
@@ -74,52 +92,83 @@ pub fn run_seed(base: u64, run: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// The experiment id of a grid cell's run, e.g. `c0.2-e64-r0`.
-pub fn cell_id(complexity: f64, budget: u64, run: u64, timeout_s: f64, noise: bool) -> String {
-    let mut id = format!("c{complexity}-e{budget}-r{run}");
-    if timeout_s != 10.0 {
-        id.push_str(&format!("-t{timeout_s}"));
+/// The seed of a cell's run: `run_seed(base, run)` in a paired design; otherwise mixed with the
+/// complexity too, so that no two cells share an initial population (and adding a complexity
+/// changes no other cell's seed).
+pub fn cell_seed(base: u64, complexity: f64, run: u64, paired: bool) -> u64 {
+    let seed = run_seed(base, run);
+    if paired {
+        seed
+    } else {
+        run_seed(seed ^ complexity.to_bits(), u64::MAX)
     }
-    if !noise {
+}
+
+/// The experiment id of a grid cell's run, e.g. `c0.2-r0`.
+pub fn cell_id(args: &GridArgs, complexity: f64, run: u64) -> String {
+    let mut id = format!("c{complexity}-r{run}");
+    if args.paired {
+        id.push_str("-paired");
+    }
+    if args.timeout_s != 10.0 {
+        id.push_str(&format!("-t{}", args.timeout_s));
+    }
+    if args.no_noise {
         id.push_str("-nonoise");
     }
+    id.push_str(&args.operators.id_suffix());
     id
 }
 
 /// Every experiment of the grid, validated.
-fn configs(args: &GridArgs) -> anyhow::Result<Vec<(ExperimentConfig, u64)>> {
+fn configs(args: &GridArgs) -> anyhow::Result<Vec<ExperimentConfig>> {
     if args.runs == 0 {
         bail!("--runs must be at least 1");
     }
+    let mut budgets = args.budgets.clone();
+    budgets.sort_unstable();
+    budgets.dedup();
+    if budgets.len() != args.budgets.len() {
+        bail!("a budget is listed twice");
+    }
+    let Some((&largest, along)) = budgets.split_last() else {
+        bail!("--budgets needs at least one budget");
+    };
     let mut out = Vec::new();
-    for &budget in &args.budgets {
-        for &complexity in &args.complexities {
-            for run in 0..args.runs {
-                let id = cell_id(complexity, budget, run, args.timeout_s, !args.no_noise);
-                let mut c =
-                    ExperimentConfig::new(&id, complexity, budget, run_seed(args.seed, run));
-                c.evaluation.timeout_s = args.timeout_s;
-                c.sim_noise = !args.no_noise;
-                c.description = format!(
-                    "dyret grid: complexity {complexity}, budget {budget}, run {run} of base seed {}",
-                    args.seed
-                );
-                c.validate().with_context(|| {
-                    format!(
-                        "complexity {complexity}, budget {budget} (population {})",
-                        c.population_size()
-                            .map(|p| p.to_string())
-                            .unwrap_or_else(|_| "?".into())
-                    )
-                })?;
-                out.push((c, run));
-            }
+    for &complexity in &args.complexities {
+        for run in 0..args.runs {
+            let id = cell_id(args, complexity, run);
+            let seed = cell_seed(args.seed, complexity, run, args.paired);
+            let mut c = ExperimentConfig::new(&id, complexity, largest, seed);
+            c.budgets = along.to_vec();
+            c.evaluation.timeout_s = args.timeout_s;
+            c.sim_noise = !args.no_noise;
+            args.operators.apply(&mut c);
+            c.description = format!(
+                "dyret grid: complexity {complexity}, run {run} of base seed {}{}, read at budgets {}",
+                args.seed,
+                if args.paired { " (paired)" } else { "" },
+                budgets
+                    .iter()
+                    .map(|b| b.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+            c.validate().with_context(|| {
+                format!(
+                    "complexity {complexity}, budgets {budgets:?} (population {})",
+                    c.population_size()
+                        .map(|p| p.to_string())
+                        .unwrap_or_else(|_| "?".into())
+                )
+            })?;
+            out.push(c);
         }
     }
-    let mut ids: Vec<&str> = out.iter().map(|(c, _)| c.id.as_str()).collect();
+    let mut ids: Vec<&str> = out.iter().map(|c| c.id.as_str()).collect();
     ids.sort_unstable();
     if ids.windows(2).any(|w| w[0] == w[1]) {
-        bail!("the same complexity or budget is listed twice");
+        bail!("the same complexity is listed twice");
     }
     Ok(out)
 }
@@ -211,13 +260,16 @@ fn run_one(
 /// Runs `dyret grid`.
 pub fn run(args: &GridArgs) -> anyhow::Result<()> {
     let all = configs(args)?;
+    if args.dry_run {
+        return dry_run(args, &all);
+    }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let total: u64 = all.iter().map(|(c, _)| c.evaluations).sum();
+    let total: u64 = all.iter().map(|c| c.evaluations).sum();
     let mut done_evals = 0u64;
     let mut finished = 0usize;
     let mut jobs = Vec::new();
-    for (config, _run) in all.iter().cloned() {
+    for config in all.iter().cloned() {
         let dir = args.out.join(&config.id);
         if dir.join("config.json").exists() {
             let view = dyret::supervisor::show_experiment(&dir)
@@ -241,8 +293,9 @@ pub fn run(args: &GridArgs) -> anyhow::Result<()> {
         }
         jobs.push(config);
     }
-    // Longest first: the pool then ends with short experiments and little idle time.
-    jobs.sort_by_key(|c| std::cmp::Reverse(c.evaluations));
+    // Costliest first (higher complexities walk longer before the 1 m or a fall), so the pool
+    // ends with cheap experiments and little idle time.
+    jobs.sort_by(|a, b| b.complexity.total_cmp(&a.complexity));
     let threads = if args.threads == 0 {
         available_threads()
     } else {
@@ -326,6 +379,75 @@ pub fn run(args: &GridArgs) -> anyhow::Result<()> {
     eprintln!(
         "grid finished: {n_all} experiments; {ran} evaluations in {elapsed:.1} s ({:.2} evaluations/s)",
         if elapsed > 0.0 { ran as f64 / elapsed } else { 0.0 }
+    );
+    Ok(())
+}
+
+/// Journal and summary bytes per evaluation, measured on grid experiments with samples
+/// discarded (the journal's result line, its share of the generation snapshots, the summary).
+const JOURNAL_BYTES_PER_EVALUATION: f64 = 2_300.0;
+/// Sample file bytes per simulated evaluation (100 Hz, 10 s at most).
+const SAMPLE_BYTES_PER_EVALUATION: f64 = 750_000.0;
+
+/// `--dry-run`: the grid's size, and its cost estimated from evaluations measured now.
+fn dry_run(args: &GridArgs, all: &[ExperimentConfig]) -> anyhow::Result<()> {
+    let mut complexities = args.complexities.clone();
+    complexities.sort_by(f64::total_cmp);
+    let evaluations: u64 = all.iter().map(|c| c.evaluations).sum();
+    println!(
+        "{} ({} complexities × {} runs) to {} evaluations each, read at budgets {}: {evaluations} evaluations",
+        plural(all.len() as u64, "experiment"),
+        complexities.len(),
+        args.runs,
+        all.first().map(|c| c.evaluations).unwrap_or(0),
+        {
+            let mut b = args.budgets.clone();
+            b.sort_unstable();
+            b.iter().map(|b| b.to_string()).collect::<Vec<_>>().join(", ")
+        }
+    );
+    let world = dyret_sim::world::WorldConfig {
+        noise: !args.no_noise,
+        ..Default::default()
+    };
+    let mut core_seconds = 0.0;
+    println!(
+        "measuring {} random genotypes per complexity on this machine (one thread's CPU time):",
+        args.sample_evaluations
+    );
+    for &c in &complexities {
+        let rate = super::sim_bench::evaluations_per_core_second(
+            &world,
+            c,
+            args.sample_evaluations.max(1),
+            args.seed,
+        )
+        .with_context(|| format!("measuring complexity {c}"))?;
+        let cells = all.iter().filter(|x| x.complexity == c);
+        let evals: u64 = cells.map(|x| x.evaluations).sum();
+        core_seconds += evals as f64 / rate;
+        println!(
+            "  {:>3.0} %: {:.3} s per evaluation, {evals} evaluations, {:.1} core-hours",
+            c * 100.0,
+            1.0 / rate,
+            evals as f64 / rate / 3600.0
+        );
+    }
+    let threads = if args.threads == 0 {
+        available_threads()
+    } else {
+        args.threads
+    };
+    println!(
+        "estimated {:.1} core-hours in all ({:.1} h on {}); disk ≈ {:.1} GB with --discard-samples, ≈ {:.0} GB without",
+        core_seconds / 3600.0,
+        core_seconds / 3600.0 / threads as f64,
+        plural(threads as u64, "thread"),
+        evaluations as f64 * JOURNAL_BYTES_PER_EVALUATION / 1e9,
+        evaluations as f64 * (JOURNAL_BYTES_PER_EVALUATION + SAMPLE_BYTES_PER_EVALUATION) / 1e9,
+    );
+    println!(
+        "(random genotypes: evolved gaits that reach 1 m early or fall cost less, ones that walk the full 10 s more)"
     );
     Ok(())
 }

@@ -13,6 +13,7 @@ pub mod gait;
 #[cfg(feature = "sim")]
 pub mod grid;
 pub mod mocap;
+pub mod operators;
 pub mod report;
 pub mod scan;
 pub mod selftest;

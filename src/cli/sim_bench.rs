@@ -173,12 +173,24 @@ pub fn walk_gait(
 /// 10 s") per second of this thread's CPU (wall time where the system does not tell), each
 /// with its preparation, as the experiment runs them on one robot.
 fn main_job_evaluations_per_core_second(world: &WorldConfig, n: usize) -> anyhow::Result<f64> {
+    evaluations_per_core_second(world, 0.2, n, 1)
+}
+
+/// Evaluations per second of this thread's CPU (wall time where the system does not tell) of
+/// `n` seeded random genotypes at `complexity`, "1 m or 10 s" each with its preparation, as an
+/// experiment runs them on one robot.
+pub fn evaluations_per_core_second(
+    world: &WorldConfig,
+    complexity: f64,
+    n: usize,
+    seed: u64,
+) -> anyhow::Result<f64> {
     use rand::{RngExt, SeedableRng};
-    let mut config = SimEvaluatorConfig::new(0.2, false);
+    let mut config = SimEvaluatorConfig::new(complexity, false);
     config.world = world.clone();
     let mut sim = SimEvaluator::new(config).context("bringing up the simulated robot")?;
     let spec = EvalSpec::default();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let cpu0 = thread_cpu();
     let t0 = Instant::now();
     for _ in 0..n {

@@ -24,6 +24,11 @@ use super::mutation::{MutationConfig, MutationError};
 use super::selection::{select_parents, survivors};
 use super::sort::sort_fronts;
 
+/// Re-mutations of a repeated child with the configured operator before single genes are forced.
+const FREE_REDRAWS: u32 = 16;
+/// Re-mutations after which a repeat is accepted (see `breed`).
+const MAX_REDRAWS: u32 = 100_000;
+
 /// Engine settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Nsga2Config {
@@ -37,6 +42,11 @@ pub struct Nsga2Config {
     pub mutation: MutationConfig,
     /// SBX crossover; `None` (the default and the paper's setting) breeds mutated copies.
     pub crossover: Option<SbxConfig>,
+    /// No genotype is placed in a generation twice in a run: a child equal to any genotype the
+    /// run has bred (its parent included) is mutated again. Off in states written before the
+    /// option existed, as they ran; on for new experiments.
+    #[serde(default)]
+    pub unique_genotypes: bool,
 }
 
 impl Nsga2Config {
@@ -49,6 +59,7 @@ impl Nsga2Config {
             objectives: 2,
             mutation: MutationConfig::default(),
             crossover: None,
+            unique_genotypes: false,
         }
     }
 
@@ -64,6 +75,9 @@ impl Nsga2Config {
             return Err(ConfigError::NoObjectives);
         }
         self.mutation.validate()?;
+        if self.unique_genotypes && self.mutation.sigma == 0.0 {
+            return Err(ConfigError::UniqueNeedsStep);
+        }
         if let Some(sbx) = &self.crossover {
             sbx.validate()?;
         }
@@ -89,6 +103,9 @@ pub enum ConfigError {
     /// Bad crossover settings.
     #[error(transparent)]
     Crossover(#[from] SbxError),
+    /// Unique genotypes need a mutation that can change a gene.
+    #[error("unique genotypes need a mutation sigma above 0")]
+    UniqueNeedsStep,
 }
 
 /// A misuse of ask/tell/discard; the engine's state is unchanged by a call that returns one.
@@ -197,6 +214,44 @@ pub struct Nsga2 {
     completed_evaluations: u64,
     /// Evaluations thrown away with `discard`.
     discarded: u64,
+    /// Children mutated again because they repeated a genotype of the run
+    /// (`unique_genotypes`).
+    #[serde(default)]
+    redrawn: u64,
+    /// Fingerprints of every genotype the run has placed in a generation, for
+    /// `unique_genotypes`. Not serialised (a run of 8192 evaluations would put 8192 of them
+    /// into every journaled snapshot): [`Nsga2::adopt_archive`] carries it from the replayed
+    /// engine to a restored snapshot, and [`Nsga2::remember`] rebuilds it from genotypes.
+    #[serde(skip)]
+    archive: GenotypeArchive,
+}
+
+/// The set of genotypes a run has bred, by a 64-bit fingerprint of their exact bits (two
+/// different genotypes share one with probability 2⁻⁶⁴; the cost would be one needless
+/// re-mutation, never a lost one).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+struct GenotypeArchive(std::collections::HashSet<u64>);
+
+impl GenotypeArchive {
+    fn fingerprint(genotype: &[f64]) -> u64 {
+        // splitmix64 over the genes' bits, chained.
+        let mut h = 0x243F_6A88_85A3_08D3u64 ^ genotype.len() as u64;
+        for g in genotype {
+            let mut z = (h ^ g.to_bits()).wrapping_add(0x9E37_79B9_7F4A_7C15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            h = z ^ (z >> 31);
+        }
+        h
+    }
+
+    fn contains(&self, genotype: &[f64]) -> bool {
+        self.0.contains(&Self::fingerprint(genotype))
+    }
+
+    fn insert(&mut self, genotype: &[f64]) {
+        self.0.insert(Self::fingerprint(genotype));
+    }
 }
 
 impl Nsga2 {
@@ -205,14 +260,24 @@ impl Nsga2 {
     pub fn new(config: Nsga2Config, seed: u64) -> Result<Self, ConfigError> {
         config.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let pending = (0..config.population_size)
-            .map(|_| Slot {
-                genotype: (0..config.genotype_len)
-                    .map(|_| rng.random::<f64>())
-                    .collect(),
+        let mut archive = GenotypeArchive::default();
+        let mut pending = Vec::with_capacity(config.population_size);
+        while pending.len() < config.population_size {
+            let genotype: Vec<f64> = (0..config.genotype_len)
+                .map(|_| rng.random::<f64>())
+                .collect();
+            // Uniform draws repeat with probability ~2⁻⁵³ per gene; checked all the same.
+            if config.unique_genotypes {
+                if archive.contains(&genotype) {
+                    continue;
+                }
+                archive.insert(&genotype);
+            }
+            pending.push(Slot {
+                genotype,
                 state: SlotState::Pending,
-            })
-            .collect();
+            });
+        }
         Ok(Self {
             config,
             rng,
@@ -222,7 +287,33 @@ impl Nsga2 {
             next_id: 0,
             completed_evaluations: 0,
             discarded: 0,
+            redrawn: 0,
+            archive,
         })
+    }
+
+    /// Takes over the genotype archive of `replayed` (the same run, replayed up to this state):
+    /// what a state restored from JSON needs before it breeds under `unique_genotypes`.
+    pub fn adopt_archive(&mut self, replayed: &Nsga2) {
+        self.archive = replayed.archive.clone();
+    }
+
+    /// Adds genotypes the run has bred to the archive (rebuilding it after a restore from
+    /// JSON without the replayed engine).
+    pub fn remember<'a>(&mut self, genotypes: impl IntoIterator<Item = &'a [f64]>) {
+        for g in genotypes {
+            self.archive.insert(g);
+        }
+    }
+
+    /// Genotypes in the archive (0 unless `unique_genotypes`).
+    pub fn archived(&self) -> usize {
+        self.archive.0.len()
+    }
+
+    /// Children that were mutated again because they repeated a genotype of the run.
+    pub fn redrawn(&self) -> u64 {
+        self.redrawn
     }
 
     /// Issues every individual of the pending generation that is not out yet (initially all of
@@ -423,7 +514,37 @@ impl Nsga2 {
             }
         }
         for child in &mut children {
+            if !self.config.unique_genotypes {
+                self.config.mutation.mutate(child, &mut self.rng);
+                continue;
+            }
+            let base = child.clone();
             self.config.mutation.mutate(child, &mut self.rng);
+            let mut tries = 0u32;
+            while self.archive.contains(child) {
+                // A repeat (an unmutated copy, or genes clamped back to where an earlier
+                // genotype had them): mutate the same parent again. After a few tries force a
+                // change, one gene at a time, so a small per-gene probability still ends.
+                tries += 1;
+                self.redrawn += 1;
+                child.copy_from_slice(&base);
+                if tries <= FREE_REDRAWS {
+                    self.config.mutation.mutate(child, &mut self.rng);
+                } else {
+                    let gene = self.rng.random_range(0..child.len());
+                    let forced = MutationConfig {
+                        gene_probability: 1.0,
+                        ..self.config.mutation
+                    };
+                    forced.mutate(&mut child[gene..=gene], &mut self.rng);
+                }
+                if tries >= MAX_REDRAWS {
+                    // Unreachable with σ > 0 (validated) but for clamped genes that every
+                    // draw puts back on their bound; breeding must end all the same.
+                    break;
+                }
+            }
+            self.archive.insert(child);
         }
         children
             .into_iter()
@@ -511,6 +632,7 @@ mod tests {
                 bounds: Bounds::Reflect,
             },
             crossover: Some(SbxConfig::default()),
+            unique_genotypes: false,
         }
     }
 
@@ -749,5 +871,103 @@ mod tests {
         }
         assert!(checked >= 5, "only {checked} generations checked");
         assert!(last > 0.0);
+    }
+
+    /// Every genotype handed out over `generations` generations of a ZDT1 run with a small
+    /// per-gene probability and clamping, where repeats are common.
+    fn asked_genotypes(unique: bool, generations: u64, seed: u64) -> (Vec<Vec<u64>>, Nsga2) {
+        let cfg = Nsga2Config {
+            population_size: 20,
+            genotype_len: 30,
+            objectives: 2,
+            mutation: MutationConfig {
+                sigma: 1.0 / 6.0,
+                gene_probability: 1.0 / 30.0,
+                bounds: Bounds::Clamp,
+            },
+            crossover: None,
+            unique_genotypes: unique,
+        };
+        let mut engine = Nsga2::new(cfg, seed).unwrap();
+        let mut asked = Vec::new();
+        while engine.generation() < generations {
+            for c in engine.ask() {
+                asked.push(c.genotype.iter().map(|g| g.to_bits()).collect());
+                let [f1, f2] = Zdt::Zdt1.evaluate(&c.genotype).unwrap();
+                engine.tell(c.id, &[-f1, -f2]).unwrap();
+            }
+        }
+        (asked, engine)
+    }
+
+    fn repeats(asked: &[Vec<u64>]) -> usize {
+        let distinct: std::collections::HashSet<&Vec<u64>> = asked.iter().collect();
+        asked.len() - distinct.len()
+    }
+
+    #[test]
+    fn unique_genotypes_never_evaluates_one_twice() {
+        for seed in 0..5 {
+            let (asked, engine) = asked_genotypes(true, 60, seed);
+            assert_eq!(asked.len(), 1200);
+            assert_eq!(repeats(&asked), 0, "seed {seed}");
+            assert!(engine.redrawn() > 0, "the rule had repeats to act on");
+            assert_eq!(
+                engine.archived(),
+                1200 + 20,
+                "bred, and the pending generation"
+            );
+            // Without the rule the same operator repeats about (29/30)³⁰ ≈ 36 % of children.
+            let (plain, _) = asked_genotypes(false, 60, seed);
+            assert!(repeats(&plain) > 200, "seed {seed}: {}", repeats(&plain));
+        }
+    }
+
+    #[test]
+    fn unique_genotypes_resume_with_the_adopted_or_rebuilt_archive() {
+        let (_, uninterrupted) = asked_genotypes(true, 30, 9);
+        let (_, mut at_10) = asked_genotypes(true, 10, 9);
+        let json = at_10.to_json().unwrap();
+        // Restored from JSON the archive is empty; taken over from the replayed engine, or
+        // rebuilt from every genotype bred so far, the run goes on as if uninterrupted.
+        let mut adopted = Nsga2::from_json(&json).unwrap();
+        assert_eq!(adopted.archived(), 0);
+        adopted.adopt_archive(&at_10);
+        let mut rebuilt = Nsga2::from_json(&json).unwrap();
+        let (asked, _) = asked_genotypes(true, 10, 9);
+        let genes: Vec<Vec<f64>> = asked
+            .iter()
+            .map(|g| g.iter().map(|b| f64::from_bits(*b)).collect())
+            .collect();
+        rebuilt.remember(genes.iter().map(|g| g.as_slice()));
+        rebuilt.remember(
+            at_10
+                .ask()
+                .iter()
+                .map(|c| c.genotype.as_slice())
+                .collect::<Vec<_>>(),
+        );
+        for engine in [&mut adopted, &mut rebuilt] {
+            while engine.generation() < 30 {
+                run_zdt30_generation(engine);
+            }
+            assert_eq!(bits(engine.population()), bits(uninterrupted.population()));
+            assert_eq!(engine.redrawn(), uninterrupted.redrawn());
+        }
+    }
+
+    fn run_zdt30_generation(engine: &mut Nsga2) {
+        for c in engine.ask() {
+            let [f1, f2] = Zdt::Zdt1.evaluate(&c.genotype).unwrap();
+            engine.tell(c.id, &[-f1, -f2]).unwrap();
+        }
+    }
+
+    #[test]
+    fn unique_genotypes_need_a_step() {
+        let mut cfg = config();
+        cfg.unique_genotypes = true;
+        cfg.mutation.sigma = 0.0;
+        assert_eq!(cfg.validate(), Err(ConfigError::UniqueNeedsStep));
     }
 }

@@ -32,4 +32,4 @@ pub use asktell::{
 pub use fitness::{evaluate, Evaluation, FitnessConfig, FitnessError, GaitFitness, Sample};
 pub use hypervolume::{hypervolume_2d_max, hypervolume_2d_min, PAPER_REFERENCE, ZDT_REFERENCE};
 pub use mutation::{Bounds, MutationConfig};
-pub use population::population_for_complexity;
+pub use population::{population_for_complexity, population_rounded, PopulationRounding};

@@ -14,7 +14,7 @@ pub const PAPER_SIGMA: f64 = 1.0 / 6.0;
 pub const SFERES2_EFFECTIVE_SIGMA: f64 = 1.0 / 36.0;
 
 /// What happens to a gene that a mutation pushes outside [0, 1].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Bounds {
     /// Fold back into the interval as a mirror would (DyRET's copy of Sferes2; the default).

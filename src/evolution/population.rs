@@ -8,7 +8,20 @@
 //! which gives 64 here (32 in linear space). An exact tie in log₂ space rounds up (`f64::round`
 //! rounds halves away from zero); it needs 8 + 56·c = 2^(k+½), which no decimal complexity hits.
 
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
+
+/// How the linear size 8 + 56·c is rounded to a power of two.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum PopulationRounding {
+    /// Nearest in log₂ space, `2^round(log₂(8 + 56·c))`: the geometric midpoint switches
+    /// (dyret's default; what experiments written before the option had).
+    #[default]
+    Log2,
+    /// Nearest by absolute difference (the paper's literal reading; 0.7 → 32, not 64).
+    Linear,
+}
 
 /// Population at complexity 0.
 pub const MIN_POPULATION: f64 = 8.0;
@@ -31,9 +44,32 @@ pub fn linear_population(complexity: f64) -> Result<f64, ComplexityError> {
 /// The paper's population size for a complexity in [0, 1]: a power of two from 8 to 64.
 /// Callers wanting another size simply put it in the engine's configuration.
 pub fn population_for_complexity(complexity: f64) -> Result<usize, ComplexityError> {
-    let exponent = linear_population(complexity)?.log2().round();
-    // exponent is in [3, 6], so the shift cannot overflow.
-    Ok(1usize << (exponent as u32))
+    population_rounded(complexity, PopulationRounding::Log2)
+}
+
+/// The population size for a complexity in [0, 1] under a rounding rule.
+pub fn population_rounded(
+    complexity: f64,
+    rounding: PopulationRounding,
+) -> Result<usize, ComplexityError> {
+    let linear = linear_population(complexity)?;
+    Ok(match rounding {
+        PopulationRounding::Log2 => {
+            let exponent = linear.log2().round();
+            // exponent is in [3, 6], so the shift cannot overflow.
+            1usize << (exponent as u32)
+        }
+        PopulationRounding::Linear => {
+            // Ties (1.5·2^k, e.g. 12 or 24) round up, as `f64::round` would.
+            let mut best = 8usize;
+            for p in [16usize, 32, 64] {
+                if (p as f64 - linear).abs() <= (best as f64 - linear).abs() {
+                    best = p;
+                }
+            }
+            best
+        }
+    })
 }
 
 #[cfg(test)]
@@ -66,6 +102,11 @@ mod tests {
                 .min_by(|a, b| (*a as f64 - l).abs().total_cmp(&(*b as f64 - l).abs()))
                 .unwrap();
             assert_eq!(nearest_linear, linear_space, "c={c}");
+            assert_eq!(
+                population_rounded(c, PopulationRounding::Linear).unwrap(),
+                linear_space,
+                "c={c}"
+            );
         }
     }
 

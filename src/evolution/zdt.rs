@@ -207,6 +207,7 @@ mod tests {
                 bounds: Bounds::Clamp,
             },
             crossover: None,
+            unique_genotypes: true,
         };
         let mut hvs: Vec<f64> = (1..=5)
             .map(|seed| run(Zdt::Zdt1, cfg.clone(), 25_000, seed))

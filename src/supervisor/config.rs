@@ -4,8 +4,8 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::evolution::{
-    population_for_complexity, ConfigError as EngineConfigError, FitnessConfig, MutationConfig,
-    Nsga2Config,
+    population_rounded, ConfigError as EngineConfigError, FitnessConfig, MutationConfig,
+    Nsga2Config, PopulationRounding,
 };
 
 use crate::gait::params::MORPHOLOGY_PARAMS;
@@ -103,9 +103,18 @@ pub struct ExperimentConfig {
     /// Evaluation budget: kept evaluations (discarded and faulted ones do not count). A
     /// multiple of the population, so the run ends on a complete generation.
     pub evaluations: u64,
+    /// Smaller budgets read along the run: the summary records the population's hypervolume
+    /// and front when each is spent (ascending, each a multiple of the population and below
+    /// `evaluations`, which is always read).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub budgets: Vec<u64>,
     /// Population size; `None` takes the paper's size for the complexity.
     #[serde(default)]
     pub population: Option<usize>,
+    /// How the paper's population size for the complexity is rounded to a power of two
+    /// (when `population` is `None`).
+    #[serde(default)]
+    pub population_rounding: PopulationRounding,
     /// Seed of the engine's RNG.
     pub seed: u64,
     /// Whether the femur and tibia lengths are evolved (two extra genes, last in the genotype).
@@ -132,6 +141,11 @@ pub struct ExperimentConfig {
     /// written before the simulator had noise lacks the field and reads as off, as it ran.
     #[serde(default)]
     pub sim_noise: bool,
+    /// No evaluation is spent on a genotype the run has already bred (the engine's
+    /// `unique_genotypes`). New experiments have it on; a configuration written before the
+    /// option lacks the field and reads as off, as it ran.
+    #[serde(default)]
+    pub unique_genotypes: bool,
 }
 
 /// The longest evaluation an experiment may ask for, s (the paper's is 10 s).
@@ -184,6 +198,19 @@ pub enum ConfigError {
     /// The engine refuses the population or mutation settings.
     #[error("engine: {0}")]
     Engine(#[from] EngineConfigError),
+    /// A budget read along the run that the run cannot stop at.
+    #[error(
+        "budget {budget} read along the run must be a multiple of the population {population}, \
+         below the final budget {evaluations}, and listed once in ascending order"
+    )]
+    Budget {
+        /// The budget.
+        budget: u64,
+        /// The population size.
+        population: usize,
+        /// The final budget.
+        evaluations: u64,
+    },
 }
 
 impl ExperimentConfig {
@@ -242,7 +269,9 @@ impl ExperimentConfig {
             description: String::new(),
             complexity,
             evaluations,
+            budgets: Vec::new(),
             population: None,
+            population_rounding: PopulationRounding::default(),
             seed,
             morphology: false,
             evaluation: EvalSpec::default(),
@@ -251,6 +280,7 @@ impl ExperimentConfig {
             fitness: FitnessConfig::default(),
             mutation: MutationConfig::default(),
             sim_noise: true,
+            unique_genotypes: true,
         }
     }
 
@@ -263,7 +293,7 @@ impl ExperimentConfig {
     pub fn population_size(&self) -> Result<usize, ConfigError> {
         match self.population {
             Some(p) => Ok(p),
-            None => population_for_complexity(self.complexity)
+            None => population_rounded(self.complexity, self.population_rounding)
                 .map_err(|_| ConfigError::Complexity(self.complexity)),
         }
     }
@@ -277,7 +307,15 @@ impl ExperimentConfig {
     pub fn engine_config(&self) -> Result<Nsga2Config, ConfigError> {
         let mut cfg = Nsga2Config::new(self.population_size()?, self.genotype_len());
         cfg.mutation = self.mutation;
+        cfg.unique_genotypes = self.unique_genotypes;
         Ok(cfg)
+    }
+
+    /// Every budget the run is read at: `budgets`, then `evaluations`.
+    pub fn read_budgets(&self) -> Vec<u64> {
+        let mut all = self.budgets.clone();
+        all.push(self.evaluations);
+        all
     }
 
     /// Checks every setting.
@@ -302,6 +340,20 @@ impl ExperimentConfig {
                 budget: self.evaluations,
                 population,
             });
+        }
+        let mut previous = 0;
+        for &budget in &self.budgets {
+            if budget <= previous
+                || budget >= self.evaluations
+                || !budget.is_multiple_of(population as u64)
+            {
+                return Err(ConfigError::Budget {
+                    budget,
+                    population,
+                    evaluations: self.evaluations,
+                });
+            }
+            previous = budget;
         }
         let EvalSpec {
             distance_m,
@@ -376,6 +428,10 @@ mod tests {
                 .unwrap();
         minimal.validate().unwrap();
         assert_eq!(minimal.retry, RetryPolicy::default());
+        // Written before these options: as it ran.
+        assert!(!minimal.unique_genotypes);
+        assert!(minimal.budgets.is_empty());
+        assert_eq!(minimal.population_rounding, PopulationRounding::Log2);
         assert!(
             serde_json::from_str::<ExperimentConfig>(
                 r#"{"id":"b","complexity":0.0,"evaluations":8,"seed":1,"typo":1}"#
@@ -429,6 +485,19 @@ mod tests {
             with(&|c| c.fitness.min_samples = 1),
             ConfigError::Fitness
         ));
+        for budgets in [vec![24], vec![64], vec![32, 16], vec![16, 16], vec![128]] {
+            let mut c = ok.clone();
+            c.population = Some(16);
+            c.budgets = budgets.clone();
+            assert!(
+                matches!(c.validate(), Err(ConfigError::Budget { .. })),
+                "{budgets:?}"
+            );
+        }
+        let mut read_along = ok.clone();
+        read_along.budgets = vec![16, 32];
+        read_along.validate().unwrap();
+        assert_eq!(read_along.read_budgets(), vec![16, 32, 64]);
     }
 
     #[test]

@@ -346,6 +346,11 @@ pub enum Entry {
         order: Vec<u64>,
         /// `Nsga2::to_json` before the ask; replay restores it and asks again.
         engine: serde_json::Value,
+        /// The generation that just ended, read off its surviving population (absent before
+        /// the first generation, and in journals written before it was recorded); replay checks
+        /// it against the engine.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        completed: Option<GenerationEnd>,
     },
     /// An attempt begins (the robot is about to walk).
     EvaluationStarted {
@@ -601,6 +606,30 @@ pub struct SummaryMember {
     pub stability: f64,
 }
 
+/// The population when a generation ended: what the run would score if it stopped there.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GenerationEnd {
+    /// Generations completed (1 after the initial population).
+    pub generations: u64,
+    /// Kept evaluations spent.
+    pub evaluations: u64,
+    /// Hypervolume of the population at the summary's reference point.
+    pub hypervolume: f64,
+}
+
+/// The population when a budget read along the run was spent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BudgetResult {
+    /// The budget: kept evaluations spent.
+    pub evaluations: u64,
+    /// Generations completed.
+    pub generations: u64,
+    /// Hypervolume of the population.
+    pub hypervolume: f64,
+    /// The population's non-dominated members.
+    pub pareto_front: Vec<SummaryMember>,
+}
+
 /// `summary.json`: the result of a finished experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
@@ -624,6 +653,13 @@ pub struct Summary {
     pub discarded: u64,
     /// Faults recorded.
     pub faults: u64,
+    /// The population at every budget read along the run (the configuration's `budgets`, then
+    /// the final one); absent in summaries written before budgets were read along runs.
+    #[serde(default)]
+    pub budgets: Vec<BudgetResult>,
+    /// The population's hypervolume at the end of every generation.
+    #[serde(default)]
+    pub generation_ends: Vec<GenerationEnd>,
 }
 
 #[cfg(test)]

@@ -30,7 +30,10 @@ mod status;
 
 pub use config::{EvalSpec, ExperimentConfig, FallPolicy, PositionSource, RetryPolicy};
 pub use fault::EvalFault;
-pub use journal::{Durability, Entry, EvaluationRecord, SampleRecord, Summary, SummaryMember};
+pub use journal::{
+    BudgetResult, Durability, Entry, EvaluationRecord, GenerationEnd, SampleRecord, Summary,
+    SummaryMember,
+};
 pub use listing::{list_experiments, show_experiment, ExperimentListing};
 pub use roles::{
     AutomaticOperator, Context, EvaluationKey, EvaluationOutcome, Evaluator, Operator,

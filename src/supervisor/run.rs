@@ -546,6 +546,7 @@ impl Supervisor {
             generation,
             order,
             engine,
+            completed: self.state.last_generation_end(),
         })
     }
 

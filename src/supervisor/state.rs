@@ -5,7 +5,9 @@ use std::collections::VecDeque;
 
 use super::config::{leg_extension_mm, ConfigError, ExperimentConfig};
 use super::fault::EvalFault;
-use super::journal::{Decider, Entry, EvaluationRecord, Stage, Summary, SummaryMember};
+use super::journal::{
+    BudgetResult, Decider, Entry, EvaluationRecord, GenerationEnd, Stage, Summary, SummaryMember,
+};
 use crate::evolution::{hypervolume_2d_max, Candidate, Nsga2, TellOutcome, PAPER_REFERENCE};
 
 use super::roles::*;
@@ -39,6 +41,10 @@ pub(super) struct RunState {
     pub(super) tries: std::collections::BTreeMap<u64, u32>,
     /// (genotype, objectives) of every kept evaluation, for the front so far.
     pub(super) kept: Vec<(Vec<f64>, [f64; 2])>,
+    /// The population at the end of every completed generation.
+    pub(super) generation_ends: Vec<GenerationEnd>,
+    /// The population at every budget of the configuration spent so far.
+    pub(super) budgets: Vec<BudgetResult>,
 }
 
 impl RunState {
@@ -62,7 +68,58 @@ impl RunState {
             status: Status::Running,
             kept: Vec::new(),
             tries: std::collections::BTreeMap::new(),
+            generation_ends: Vec::new(),
+            budgets: Vec::new(),
         })
+    }
+
+    /// What the population scores now (after a generation ended).
+    fn population_points(&self) -> Vec<[f64; 2]> {
+        self.engine
+            .population()
+            .iter()
+            .map(|p| {
+                [
+                    p.objectives.first().copied().unwrap_or(0.0),
+                    p.objectives.get(1).copied().unwrap_or(0.0),
+                ]
+            })
+            .collect()
+    }
+
+    /// Records the generation that just ended and, if it spent a budget of the configuration,
+    /// the population at that budget.
+    fn generation_ended(&mut self) {
+        // Objectives are finite (the engine refuses others), so the hypervolume cannot fail.
+        let hypervolume =
+            hypervolume_2d_max(&self.population_points(), PAPER_REFERENCE).unwrap_or(0.0);
+        let end = GenerationEnd {
+            generations: self.engine.generation(),
+            evaluations: self.engine.evaluations(),
+            hypervolume,
+        };
+        self.generation_ends.push(end);
+        if self.config.read_budgets().contains(&end.evaluations) {
+            self.budgets.push(BudgetResult {
+                evaluations: end.evaluations,
+                generations: end.generations,
+                hypervolume,
+                pareto_front: self.pareto_members(),
+            });
+        }
+    }
+
+    /// The last generation's end, if a generation has ended.
+    pub(super) fn last_generation_end(&self) -> Option<GenerationEnd> {
+        self.generation_ends.last().copied()
+    }
+
+    fn pareto_members(&self) -> Vec<SummaryMember> {
+        self.engine
+            .pareto_front()
+            .into_iter()
+            .map(|p| member(&p.genotype, &p.objectives))
+            .collect()
     }
 
     /// The key the candidate `id` is evaluated with next.
@@ -116,12 +173,21 @@ impl RunState {
                 generation,
                 order,
                 engine,
+                completed,
             } => {
                 if !self.queue.is_empty() || self.pending.is_some() {
                     return Err("a generation was asked before the last one was done".into());
                 }
+                if completed.is_some() && *completed != self.last_generation_end() {
+                    return Err(format!(
+                        "generation {generation}'s record of the generation before differs from \
+                         the replayed population"
+                    ));
+                }
                 let mut snapshot =
                     Nsga2::from_json(&engine.to_string()).map_err(|e| e.to_string())?;
+                // The archive of bred genotypes is not in the snapshot; the replayed engine has it.
+                snapshot.adopt_archive(&self.engine);
                 if snapshot != self.engine {
                     return Err(format!(
                         "the engine snapshot of generation {generation} differs from the replayed engine"
@@ -250,12 +316,14 @@ impl RunState {
                         .tell(id, &objectives)
                         .map_err(|e| e.to_string())?;
                     self.queue.pop_front();
-                    if matches!(outcome, TellOutcome::GenerationComplete { .. })
-                        != self.queue.is_empty()
-                    {
+                    let ended = matches!(outcome, TellOutcome::GenerationComplete { .. });
+                    if ended != self.queue.is_empty() {
                         return Err("the generation did not end with its queue".into());
                     }
                     self.kept.push((genotype, objectives));
+                    if ended {
+                        self.generation_ended();
+                    }
                     self.pending = None;
                     self.faults_in_a_row = 0;
                 }
@@ -296,12 +364,7 @@ impl RunState {
             .iter()
             .map(|p| member(&p.genotype, &p.objectives))
             .collect();
-        let pareto_front = self
-            .engine
-            .pareto_front()
-            .into_iter()
-            .map(|p| member(&p.genotype, &p.objectives))
-            .collect();
+        let pareto_front = self.pareto_members();
         let points: Vec<[f64; 2]> = population
             .iter()
             .map(|m| [m.speed_m_per_min, m.stability])
@@ -318,6 +381,8 @@ impl RunState {
             attempts: self.attempts,
             discarded: self.discarded,
             faults: self.faults,
+            budgets: self.budgets.clone(),
+            generation_ends: self.generation_ends.clone(),
         }
     }
 }

@@ -796,7 +796,8 @@ fn damaged_journals_are_typed_errors_and_ids_are_checked() {
         other => panic!("{other:?}"),
     }
 
-    // A valid line with a changed fitness: the next engine snapshot no longer matches.
+    // A valid line with a changed fitness: the next generation's record of the population (and
+    // its engine snapshot) no longer matches.
     let mut lines: Vec<serde_json::Value> = good
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
@@ -810,7 +811,8 @@ fn damaged_journals_are_typed_errors_and_ids_are_checked() {
     fs::write(&path, text).unwrap();
     let err = Supervisor::resume(&dir).unwrap_err();
     assert!(
-        matches!(&err, SupervisorError::Replay { reason, .. } if reason.contains("snapshot")),
+        matches!(&err, SupervisorError::Replay { reason, .. }
+            if reason.contains("differs from the replayed population")),
         "{err}"
     );
 
@@ -903,4 +905,106 @@ fn a_fault_moves_the_evaluation_key_on_and_a_crash_does_not() {
     )));
     assert_eq!(robot.keys[0], robot.keys[1], "{:?}", &robot.keys[..3]);
     assert_eq!(robot.keys[0].try_no, 0);
+}
+
+/// The kept evaluations' genotypes, in journal order.
+fn evaluated_genotypes(dir: &Path) -> Vec<Vec<u64>> {
+    let e = entries(dir);
+    let mut out = Vec::new();
+    let mut pending = None;
+    for entry in e {
+        match entry {
+            Entry::EvaluationResult(r) => pending = Some(r.genotype),
+            Entry::Action {
+                stage: Stage::Result,
+                action: OperatorAction::Continue,
+                ..
+            } => {
+                if let Some(g) = pending.take() {
+                    out.push(g.iter().map(|x| x.to_bits()).collect());
+                }
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+#[test]
+fn repeat_prone_operators_never_evaluate_a_genotype_twice_and_resume_exactly() {
+    // A small per-gene probability with clamping: about a third of the children would be
+    // unmutated copies. Crashes at every journal write resume to the uninterrupted result, so
+    // the archive of bred genotypes is rebuilt exactly by the replay.
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = config("repeats", 32, 3);
+    cfg.mutation = crate::evolution::MutationConfig {
+        sigma: 1.0 / 6.0,
+        gene_probability: 1.0 / 16.0,
+        bounds: crate::evolution::Bounds::Clamp,
+    };
+    let (reference_summary, reference_engine) = reference(&tmp.path().join("ref"), &cfg);
+    let ref_dir = tmp.path().join("ref").join("repeats");
+    let genotypes = evaluated_genotypes(&ref_dir);
+    assert_eq!(genotypes.len(), 32);
+    let distinct: std::collections::HashSet<&Vec<u64>> = genotypes.iter().collect();
+    assert_eq!(distinct.len(), 32, "a genotype was evaluated twice");
+    let redrawn = Supervisor::resume(&ref_dir).unwrap().engine().redrawn();
+    assert!(redrawn > 0, "the operators bred no repeat to redraw");
+    let writes = entries(&ref_dir).len() as u64 - 1;
+    for k in (0..writes).step_by(3) {
+        let root = tmp.path().join(format!("crash-{k}"));
+        let mut sup = Supervisor::create(&root, cfg.clone()).unwrap();
+        sup.set_durability(Durability::ProcessCrash);
+        sup.journal_mut().inject_crash(k, (k as usize * 53) % 200);
+        assert!(sup.run(&mut ZdtEvaluator::default(), &mut auto()).is_err());
+        drop(sup);
+        let mut sup = Supervisor::resume(&root.join("repeats")).unwrap();
+        let RunEnd::Finished(s) = sup.run(&mut ZdtEvaluator::default(), &mut auto()).unwrap()
+        else {
+            panic!("crash at write {k}: did not finish")
+        };
+        assert_eq!(bits(&s), bits(&reference_summary), "crash at write {k}");
+        assert_eq!(sup.engine().to_json().unwrap(), reference_engine);
+        assert_eq!(sup.engine().redrawn(), redrawn, "crash at write {k}");
+        fs::remove_dir_all(&root).unwrap();
+    }
+}
+
+#[test]
+fn budgets_read_along_a_run_are_the_shorter_runs_results() {
+    // One run of 64 read at 16 and 32 records what runs of 16 and 32 evaluations end with.
+    let tmp = tempfile::tempdir().unwrap();
+    let mut long = config("long", 64, 21);
+    long.budgets = vec![16, 32];
+    let (summary, _) = reference(tmp.path(), &long);
+    let at: Vec<u64> = summary.budgets.iter().map(|b| b.evaluations).collect();
+    assert_eq!(at, vec![16, 32, 64]);
+    assert_eq!(summary.generation_ends.len(), 8);
+    assert_eq!(summary.budgets[2].hypervolume, summary.hypervolume);
+    for (i, budget) in [16u64, 32].into_iter().enumerate() {
+        let (short, _) = reference(tmp.path(), &config(&format!("short{budget}"), budget, 21));
+        let read = &summary.budgets[i];
+        assert_eq!(read.hypervolume.to_bits(), short.hypervolume.to_bits());
+        assert_eq!(read.pareto_front, short.pareto_front);
+        assert_eq!(read.generations, short.generations);
+        let end = summary.generation_ends[(budget / 8 - 1) as usize];
+        assert_eq!(
+            (end.evaluations, end.hypervolume),
+            (budget, short.hypervolume)
+        );
+    }
+    // The journal records every generation's end with the next generation's ask.
+    let recorded = entries(&tmp.path().join("long"))
+        .into_iter()
+        .filter(|e| {
+            matches!(
+                e,
+                Entry::GenerationAsked {
+                    completed: Some(_),
+                    ..
+                }
+            )
+        })
+        .count();
+    assert_eq!(recorded, 7, "generations 1-7 are asked after one ended");
 }
