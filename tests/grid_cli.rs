@@ -88,7 +88,7 @@ fn a_grid_cell_is_identical_with_one_and_two_threads() {
     grid(&one, "0.2", "32", 1, 1);
     let out = grid(&two, "0.2", "32", 1, 2);
     assert!(String::from_utf8_lossy(&out.stderr).contains("2 threads"));
-    let id = "c0.2-e32-r0-t1";
+    let id = "c0.2-r0-t1";
     let (a, b) = (one.join(id), two.join(id));
     let ja = journal_without_times(&a);
     assert!(ja.len() > 32 * 3, "{} journal lines", ja.len());
@@ -110,7 +110,7 @@ fn a_rerun_skips_finished_experiments_and_resumes_an_interrupted_one() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("g");
     grid(&out, "0", "16", 2, 2);
-    let (r0, r1) = (out.join("c0-e16-r0-t1"), out.join("c0-e16-r1-t1"));
+    let (r0, r1) = (out.join("c0-r0-t1"), out.join("c0-r1-t1"));
     let journal0 = fs::read(r0.join("journal.jsonl")).unwrap();
     let journal1 = fs::read(r1.join("journal.jsonl")).unwrap();
     let summary1 = fs::read(r1.join("summary.json")).unwrap();
@@ -146,7 +146,7 @@ fn discarding_samples_keeps_every_result_and_frees_the_sample_files() {
     let (kept, discarded) = (tmp.path().join("kept"), tmp.path().join("discarded"));
     grid(&kept, "0", "16", 1, 1);
     grid_with(&discarded, "0", "16", 1, 1, &["--discard-samples"]);
-    let id = "c0-e16-r0-t1";
+    let id = "c0-r0-t1";
     assert_eq!(files_under(&kept.join(id).join("evaluations")).len(), 16);
     assert!(!discarded.join(id).join("evaluations").exists());
     assert_eq!(
@@ -202,7 +202,7 @@ fn column(rows: &[Vec<String>], name: &str) -> Vec<f64> {
 fn the_report_of_a_tiny_grid_writes_svg_html_and_csv() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("g");
-    grid(&out, "0,0.1", "16", 2, 2);
+    grid(&out, "0,0.1", "16,32", 2, 2);
     let report = tmp.path().join("report");
     let status = Command::new(BIN)
         .args(["report"])
@@ -227,11 +227,12 @@ fn the_report_of_a_tiny_grid_writes_svg_html_and_csv() {
         .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
         .collect();
     for want in [
-        "fig7-hypervolume-over-evaluations-e16.svg",
-        "fig8-final-hypervolume-e16.svg",
+        "fig7-hypervolume-over-evaluations.svg",
+        "fig8-hypervolume-e16.svg",
+        "fig8-hypervolume-e32.svg",
         "fig9-hypervolume-vs-complexity.svg",
-        "fig10-parameters-e16.svg",
-        "pareto-e16.svg",
+        "fig10-final-parameters.svg",
+        "pareto-e32.svg",
     ] {
         assert!(names.iter().any(|n| n == want), "no {want} in {names:?}");
     }
@@ -253,18 +254,28 @@ fn the_report_of_a_tiny_grid_writes_svg_html_and_csv() {
     }
 
     let cells = parse_csv(&report.join("cells.csv"));
-    assert_eq!(cells.len(), 3, "two cells");
+    assert_eq!(cells.len(), 5, "two complexities at two budgets");
     for hv in column(&cells, "mean") {
         assert!(hv.is_finite() && hv > 0.0, "{hv}");
     }
+    let p_best = column(&cells, "probability_best");
+    assert!(
+        (p_best[..2].iter().sum::<f64>() - 1.0).abs() < 1e-9,
+        "{p_best:?}"
+    );
+    let tests = fs::read_to_string(report.join("tests.csv")).unwrap();
+    assert_eq!(tests.lines().count(), 3, "{tests}");
+    assert!(tests.contains("Kruskal–Wallis"), "{tests}");
+    // Two runs per cell can show no difference, and the page says so.
+    assert!(html.contains("no detectable difference"));
     let exps = parse_csv(&report.join("experiments.csv"));
     assert_eq!(exps.len(), 5, "four experiments");
     let hv = parse_csv(&report.join("hypervolume.csv"));
-    assert_eq!(hv.len(), 1 + 4 * 16, "a row per evaluation");
+    assert_eq!(hv.len(), 1 + 4 * 32, "a row per evaluation");
     let archive = column(&hv, "archive_hypervolume");
-    assert_eq!(archive.len(), 64);
+    assert_eq!(archive.len(), 128);
     // Per experiment, the hypervolume of the evaluations so far never falls.
-    for run in archive.chunks(16) {
+    for run in archive.chunks(32) {
         assert!(run.windows(2).all(|w| w[1] >= w[0]), "{run:?}");
     }
     // The population's hypervolume at the end equals the summary's.
@@ -275,5 +286,112 @@ fn the_report_of_a_tiny_grid_writes_svg_html_and_csv() {
         assert!(pop.contains(f), "{f} not among {pop:?}");
     }
     let params = parse_csv(&report.join("parameters.csv"));
-    assert!(params.len() > 64);
+    assert!(params.len() > 128);
+}
+
+fn config_seed(dir: &Path) -> u64 {
+    let v: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(dir.join("config.json")).unwrap()).unwrap();
+    v["seed"].as_u64().unwrap()
+}
+
+#[test]
+fn seeds_are_independent_per_cell_unless_paired_and_budgets_are_read_along() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("g");
+    grid(&out, "0,0.1", "16,32", 1, 2);
+    let (a, b) = (
+        config_seed(&out.join("c0-r0-t1")),
+        config_seed(&out.join("c0.1-r0-t1")),
+    );
+    assert_ne!(a, b, "independent cells share no seed");
+    grid_with(&out, "0,0.1", "16,32", 1, 2, &["--paired"]);
+    let (a, b) = (
+        config_seed(&out.join("c0-r0-paired-t1")),
+        config_seed(&out.join("c0.1-r0-paired-t1")),
+    );
+    assert_eq!(a, b, "paired cells share run r's seed");
+    // One run to 32, read at 16 and 32.
+    let summary: serde_json::Value = serde_json::from_str(
+        &fs::read_to_string(out.join("c0-r0-t1").join("summary.json")).unwrap(),
+    )
+    .unwrap();
+    let at: Vec<u64> = summary["budgets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["evaluations"].as_u64().unwrap())
+        .collect();
+    assert_eq!(at, vec![16, 32]);
+    assert_eq!(summary["evaluations"], 32);
+}
+
+#[test]
+fn old_per_budget_experiments_still_report_each_seed_once() {
+    // Before budgets were read along runs, a grid held one experiment per budget; the shorter
+    // one is the start of the longer one with its seed, so the report counts that seed once.
+    let tmp = tempfile::tempdir().unwrap();
+    let state = tmp.path().join("old");
+    for evaluations in ["8", "16"] {
+        let status = Command::new(BIN)
+            .args([
+                "evolve",
+                "--sim",
+                "--complexity",
+                "0",
+                "--evaluations",
+                evaluations,
+            ])
+            .args(["--seed", "5", "--timeout-s", "1", "--json", "--state-dir"])
+            .arg(&state)
+            .output()
+            .unwrap();
+        assert!(
+            status.status.success(),
+            "{}",
+            String::from_utf8_lossy(&status.stderr)
+        );
+    }
+    let report = tmp.path().join("report");
+    let status = Command::new(BIN)
+        .arg("report")
+        .arg(&state)
+        .arg("--out")
+        .arg(&report)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let cells = parse_csv(&report.join("cells.csv"));
+    let n = column(&cells, "n");
+    assert_eq!(n, vec![1.0, 1.0], "budget 8 and budget 16, one seed each");
+}
+
+#[test]
+fn dry_run_prints_the_size_and_a_measured_cost_and_runs_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("never");
+    let output = Command::new(BIN)
+        .args([
+            "grid",
+            "--complexities",
+            "0,1",
+            "--budgets",
+            "64,128",
+            "--runs",
+            "3",
+        ])
+        .args(["--dry-run", "--sample-evaluations", "1", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let text = String::from_utf8_lossy(&output.stdout);
+    assert!(text.contains("6 experiments"), "{text}");
+    assert!(text.contains(": 768 evaluations"), "{text}");
+    assert!(text.contains("core-hours in all"), "{text}");
+    assert!(!out.exists(), "a dry run creates nothing");
 }

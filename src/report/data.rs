@@ -13,6 +13,8 @@ use crate::supervisor::{Entry, ExperimentConfig, OperatorAction, Summary, Superv
 pub struct KeptEval {
     /// Its generation.
     pub generation: u64,
+    /// The genes.
+    pub genotype: Vec<f64>,
     /// [speed m/min, stability].
     pub objectives: [f64; 2],
     /// The gait parameters (name, value) as the evaluator reported them.
@@ -40,6 +42,32 @@ pub struct ExperimentData {
     pub final_hv: Option<f64>,
     /// The final Pareto front (or, unfinished, the non-dominated kept evaluations).
     pub front: Vec<[f64; 2]>,
+    /// The final population's genotypes (empty unless finished).
+    pub final_population: Vec<Vec<f64>>,
+}
+
+impl ExperimentData {
+    /// The population's hypervolume when `budget` evaluations were spent, if the run got there.
+    pub fn hypervolume_at(&self, budget: u64) -> Option<f64> {
+        self.population_hv
+            .iter()
+            .find(|(at, _)| *at == budget)
+            .map(|p| p.1)
+    }
+
+    /// The phenotypes (parameter, value) of the final population's members.
+    pub fn final_phenotypes(&self) -> Vec<&[(String, f64)]> {
+        self.final_population
+            .iter()
+            .filter_map(|g| {
+                self.kept
+                    .iter()
+                    .rev()
+                    .find(|k| k.genotype == *g)
+                    .map(|k| k.phenotype.as_slice())
+            })
+            .collect()
+    }
 }
 
 /// Adds `p` to the non-dominated set `front`.
@@ -110,6 +138,7 @@ pub fn load_experiment(dir: &Path) -> Result<ExperimentData, SupervisorError> {
                             hypervolume_2d_max(&archive_front, PAPER_REFERENCE).unwrap_or(0.0),
                         );
                         kept.push(KeptEval {
+                            genotype: rec.genotype.clone(),
                             generation: rec.generation,
                             objectives: o,
                             phenotype: phenotype_of(&rec.phenotype),
@@ -127,9 +156,15 @@ pub fn load_experiment(dir: &Path) -> Result<ExperimentData, SupervisorError> {
     }
     let mut final_hv = None;
     let mut front = archive_front;
+    let mut final_population = Vec::new();
     if finished && ed.summary().exists() {
         let summary: Summary = read_json(&ed.summary())?;
         final_hv = Some(summary.hypervolume);
+        final_population = summary
+            .population
+            .iter()
+            .map(|m| m.genotype.clone())
+            .collect();
         population_hv.push((summary.evaluations, summary.hypervolume));
         front = summary
             .pareto_front
@@ -150,6 +185,7 @@ pub fn load_experiment(dir: &Path) -> Result<ExperimentData, SupervisorError> {
         population_hv,
         final_hv,
         front,
+        final_population,
     })
 }
 
@@ -193,22 +229,6 @@ pub struct Stats {
     pub max: f64,
 }
 
-/// Two-sided 97.5 % quantile of Student's t with `df` degrees of freedom.
-pub fn t975(df: usize) -> f64 {
-    const T: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
-        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
-        2.052, 2.048, 2.045, 2.042,
-    ];
-    match df {
-        0 => f64::NAN,
-        d if d <= 30 => T[d - 1],
-        d if d <= 60 => 2.000 + (2.042 - 2.000) * (60 - d) as f64 / 30.0,
-        d if d <= 120 => 1.980 + (2.000 - 1.980) * (120 - d) as f64 / 60.0,
-        _ => 1.960,
-    }
-}
-
 fn quantile(sorted: &[f64], q: f64) -> f64 {
     let pos = q * (sorted.len() - 1) as f64;
     let lo = pos.floor() as usize;
@@ -230,7 +250,7 @@ impl Stats {
             0.0
         };
         let ci95 = if n > 1 {
-            t975(n - 1) * sd / (n as f64).sqrt()
+            super::stats::t975(n - 1).unwrap_or(f64::NAN) * sd / (n as f64).sqrt()
         } else {
             0.0
         };
@@ -250,40 +270,79 @@ impl Stats {
     }
 }
 
-/// A (budget, complexity) cell of a grid: its experiments.
+/// A (budget, complexity) cell of a grid: the population's hypervolume when the budget was
+/// spent, one value per run (seed).
 #[derive(Debug, Clone)]
 pub struct Cell {
     /// Evaluation budget.
     pub budget: u64,
     /// Complexity.
     pub complexity: f64,
-    /// The experiments (runs), by directory name.
+    /// Every experiment of this complexity that reads this budget (finished there or not).
     pub runs: Vec<usize>,
+    /// (seed, experiment, hypervolume) of the runs that got to the budget, by seed. A seed is
+    /// counted once: in a grid of separate per-budget experiments (the layout before budgets
+    /// were read along runs) a shorter experiment is the start of the longer one of its seed.
+    pub values: Vec<(u64, usize, f64)>,
 }
 
 impl Cell {
-    /// Final hypervolumes of the finished runs.
-    pub fn finals(&self, experiments: &[ExperimentData]) -> Vec<f64> {
-        self.runs
-            .iter()
-            .filter_map(|&i| experiments[i].final_hv)
-            .collect()
+    /// The hypervolumes at the budget, ordered by seed.
+    pub fn finals(&self) -> Vec<f64> {
+        self.values.iter().map(|v| v.2).collect()
     }
 }
 
-/// The experiments grouped into cells, by budget then complexity.
+fn complexity_key(c: f64) -> i64 {
+    (c * 1e9).round() as i64
+}
+
+/// The experiments grouped into cells, by budget then complexity. Every experiment counts at
+/// every budget it reads (its configuration's budgets and its final one).
 pub fn cells(experiments: &[ExperimentData]) -> Vec<Cell> {
     let mut map: BTreeMap<(u64, i64), Cell> = BTreeMap::new();
     for (i, e) in experiments.iter().enumerate() {
         let c = e.config.complexity;
-        map.entry((e.config.evaluations, (c * 1e9).round() as i64))
-            .or_insert_with(|| Cell {
-                budget: e.config.evaluations,
-                complexity: c,
-                runs: Vec::new(),
-            })
-            .runs
-            .push(i);
+        for budget in e.config.read_budgets() {
+            let cell = map
+                .entry((budget, complexity_key(c)))
+                .or_insert_with(|| Cell {
+                    budget,
+                    complexity: c,
+                    runs: Vec::new(),
+                    values: Vec::new(),
+                });
+            cell.runs.push(i);
+            if let Some(hv) = e.hypervolume_at(budget) {
+                if !cell.values.iter().any(|v| v.0 == e.config.seed) {
+                    cell.values.push((e.config.seed, i, hv));
+                }
+            }
+        }
     }
-    map.into_values().collect()
+    let mut out: Vec<Cell> = map.into_values().collect();
+    for cell in &mut out {
+        cell.values.sort_by_key(|v| v.0);
+    }
+    out
+}
+
+/// Whether the grid is a paired design: every seed is shared by every complexity of the grid
+/// (and there are at least two).
+pub fn is_paired(experiments: &[ExperimentData]) -> bool {
+    let complexities: std::collections::BTreeSet<i64> = experiments
+        .iter()
+        .map(|e| complexity_key(e.config.complexity))
+        .collect();
+    if complexities.len() < 2 {
+        return false;
+    }
+    let mut by_seed: BTreeMap<u64, std::collections::BTreeSet<i64>> = BTreeMap::new();
+    for e in experiments {
+        by_seed
+            .entry(e.config.seed)
+            .or_default()
+            .insert(complexity_key(e.config.complexity));
+    }
+    by_seed.values().all(|set| *set == complexities)
 }

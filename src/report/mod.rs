@@ -15,14 +15,17 @@
 //! - **Parameters over the run** (Fig. 10): for that cell, pooled over its runs, a 2-D histogram
 //!   of each gait parameter's value against the evaluation number.
 
+pub mod analysis;
 pub mod data;
+pub mod stats;
 pub mod svg;
 
 use std::collections::BTreeSet;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use data::{cells, experiment_dirs, load_experiment, Cell, ExperimentData, Stats};
+use analysis::{analyse, p_text, BudgetAnalysis};
+use data::{cells, experiment_dirs, is_paired, load_experiment, Cell, ExperimentData, Stats};
 use svg::{category, esc, ramp, Chart, Margins};
 
 use crate::evolution::PAPER_REFERENCE;
@@ -98,55 +101,53 @@ fn complexity_color(c: f64, range: (f64, f64)) -> String {
     }
 }
 
-fn fig7(exps: &[ExperimentData], cells: &[Cell], budget: u64, range: (f64, f64)) -> String {
+/// The population's hypervolume at every generation end, mean per complexity over the runs with
+/// its 95 % band, up to `largest` evaluations (paper Fig. 7).
+fn fig7(exps: &[ExperimentData], complexities: &[f64], largest: u64, range: (f64, f64)) -> String {
     let mut curves = Vec::new();
     let mut y_max: f64 = 0.0;
-    let step = (budget as usize).div_ceil(300).max(1);
-    for cell in cells.iter().filter(|c| c.budget == budget) {
-        let (mut xs, mut lo, mut hi, mut mean) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        // Only as far as every run of the cell got: a mean over fewer runs further on would jump.
-        // Finished runs only (a run still going would cut the curves short), unless none is.
-        let finished: Vec<usize> = cell
-            .runs
+    for &c in complexities {
+        let runs: Vec<&ExperimentData> = exps
             .iter()
-            .copied()
-            .filter(|&i| exps[i].finished)
+            .filter(|e| (e.config.complexity - c).abs() < 1e-9)
             .collect();
-        let runs = if finished.is_empty() {
-            &cell.runs
-        } else {
-            &finished
-        };
-        let longest = runs
+        // Generation ends every run of the complexity reached (one seed once).
+        let mut seeds = BTreeSet::new();
+        let runs: Vec<&ExperimentData> = runs
+            .into_iter()
+            .filter(|e| seeds.insert(e.config.seed))
+            .collect();
+        let at: Vec<u64> = runs
             .iter()
-            .map(|&i| exps[i].archive_hv.len())
-            .min()
-            .unwrap_or(0);
-        let mut k = 0;
-        while k < longest {
-            let k_at = (k + step - 1).min(longest - 1);
-            let vals: Vec<f64> = runs
-                .iter()
-                .filter_map(|&i| exps[i].archive_hv.get(k_at).copied())
-                .collect();
+            .flat_map(|e| e.population_hv.iter().map(|p| p.0))
+            .filter(|&a| a <= largest)
+            .collect::<BTreeSet<_>>()
+            .into_iter()
+            .collect();
+        let (mut xs, mut lo, mut hi, mut mean) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for a in at {
+            let vals: Vec<f64> = runs.iter().filter_map(|e| e.hypervolume_at(a)).collect();
+            if vals.len() < runs.len() {
+                // Runs still short of this point: a mean over fewer runs would jump.
+                continue;
+            }
             if let Some(s) = Stats::of(&vals) {
-                xs.push((k_at + 1) as f64);
+                xs.push(a as f64);
                 mean.push(s.mean);
                 lo.push(s.mean - s.ci95);
                 hi.push(s.mean + s.ci95);
                 y_max = y_max.max(s.mean + s.ci95);
             }
-            k += step;
         }
-        curves.push((cell.complexity, xs, lo, hi, mean));
+        curves.push((c, xs, lo, hi, mean));
     }
     let mut chart = Chart::new(
         760.0,
         420.0,
-        &format!("Hypervolume over evaluations, budget {budget} (mean, 95 % CI)"),
+        "Population hypervolume over evaluations (mean over runs, 95 % CI)",
         "evaluations",
-        "hypervolume of the evaluations so far",
-        (0.0, budget as f64),
+        "hypervolume of the population",
+        (0.0, largest as f64),
         (0.0, y_max.max(1e-6) * 1.05),
     );
     for (c, xs, lo, hi, mean) in &curves {
@@ -159,12 +160,12 @@ fn fig7(exps: &[ExperimentData], cells: &[Cell], budget: u64, range: (f64, f64))
     chart.finish()
 }
 
-fn fig8(exps: &[ExperimentData], cells: &[Cell], budget: u64, range: (f64, f64)) -> String {
+fn fig8(cells: &[Cell], budget: u64, range: (f64, f64)) -> String {
     let row: Vec<(&Cell, Stats, Vec<f64>)> = cells
         .iter()
         .filter(|c| c.budget == budget)
         .filter_map(|c| {
-            let f = c.finals(exps);
+            let f = c.finals();
             Stats::of(&f).map(|s| (c, s, f))
         })
         .collect();
@@ -174,9 +175,9 @@ fn fig8(exps: &[ExperimentData], cells: &[Cell], budget: u64, range: (f64, f64))
     let mut chart = Chart::new(
         760.0,
         420.0,
-        &format!("Final hypervolume per complexity, budget {budget}"),
+        &format!("Hypervolume per complexity at {budget} evaluations"),
         "gait complexity (%)",
-        "hypervolume of the final population",
+        &format!("population hypervolume at {budget} evaluations"),
         (-5.0, 105.0),
         ((y_min - pad).max(0.0), y_max + pad),
     );
@@ -190,14 +191,14 @@ fn fig8(exps: &[ExperimentData], cells: &[Cell], budget: u64, range: (f64, f64))
     chart.finish()
 }
 
-fn fig9(exps: &[ExperimentData], cells: &[Cell], budgets: &[u64]) -> String {
+fn fig9(cells: &[Cell], budgets: &[u64]) -> String {
     let mut series = Vec::new();
     let mut y_max: f64 = 0.0;
     for &b in budgets {
         let pts: Vec<(f64, Stats)> = cells
             .iter()
             .filter(|c| c.budget == b)
-            .filter_map(|c| Stats::of(&c.finals(exps)).map(|s| (c.complexity * 100.0, s)))
+            .filter_map(|c| Stats::of(&c.finals()).map(|s| (c.complexity * 100.0, s)))
             .collect();
         for (_, s) in &pts {
             y_max = y_max.max(s.mean + s.sd.max(s.ci95));
@@ -209,7 +210,7 @@ fn fig9(exps: &[ExperimentData], cells: &[Cell], budgets: &[u64]) -> String {
         420.0,
         "Hypervolume against complexity per budget (mean; bars ± sd, band 95 % CI)",
         "gait complexity (%)",
-        "hypervolume of the final population",
+        "population hypervolume at the budget",
         (-5.0, 105.0),
         (0.0, y_max.max(1e-6) * 1.05),
     );
@@ -371,6 +372,119 @@ fn parameters(exps: &[ExperimentData], runs: &[usize], title: &str) -> String {
     s
 }
 
+/// A member's gait parameters: (name, value).
+type Phenotype<'a> = &'a [(String, f64)];
+
+/// Histograms of every gait parameter over the final populations, one row per complexity
+/// (pooled over its finished runs; darker = a larger share of the row's members).
+fn final_parameters(exps: &[ExperimentData], complexities: &[f64]) -> String {
+    let rows: Vec<(f64, Vec<Phenotype>)> = complexities
+        .iter()
+        .map(|&c| {
+            let mut seeds = BTreeSet::new();
+            let members = exps
+                .iter()
+                .filter(|e| (e.config.complexity - c).abs() < 1e-9 && e.finished)
+                .filter(|e| seeds.insert(e.config.seed))
+                .flat_map(|e| e.final_phenotypes())
+                .collect();
+            (c, members)
+        })
+        .collect();
+    let mut names: Vec<String> = Vec::new();
+    for (_, members) in &rows {
+        for m in members {
+            for (n, _) in m.iter() {
+                if !names.contains(n) {
+                    names.push(n.clone());
+                }
+            }
+        }
+    }
+    const BINS: usize = 20;
+    let (cols, pw, ph) = (4usize, 250.0, 190.0);
+    let panels = names.len().div_ceil(cols).max(1);
+    let (w, h) = (cols as f64 * pw, panels as f64 * ph + 30.0);
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="sans-serif" font-size="11">"#
+    );
+    let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    let _ = writeln!(
+        s,
+        r#"<text x="{:.1}" y="20" text-anchor="middle" font-size="14" font-weight="bold">Gait parameters of the final populations (rows: complexity %)</text>"#,
+        w / 2.0
+    );
+    // Rows at their complexity (in %), as tall as the closest two rows are apart.
+    let spacing = complexities
+        .windows(2)
+        .map(|w| (w[1] - w[0]) * 100.0)
+        .fold(10.0, f64::min)
+        .max(1.0);
+    for (n, name) in names.iter().enumerate() {
+        let value = |m: &[(String, f64)]| m.iter().find(|(p, _)| p == name).map(|(_, v)| *v);
+        let all: Vec<f64> = rows
+            .iter()
+            .flat_map(|(_, ms)| ms.iter().filter_map(|m| value(m)))
+            .collect();
+        let lo = all.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = all.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let (lo, hi) = if hi > lo {
+            (lo, hi)
+        } else if lo.is_finite() {
+            (lo - 0.5, lo + 0.5)
+        } else {
+            (0.0, 1.0)
+        };
+        let mut chart = Chart::with_margins(
+            pw,
+            ph,
+            name,
+            "value",
+            "complexity (%)",
+            (lo, hi),
+            (-spacing / 2.0, 100.0 + spacing / 2.0),
+            Margins::COMPACT,
+        );
+        for (c, members) in &rows {
+            let values: Vec<f64> = members.iter().filter_map(|m| value(m)).collect();
+            if values.is_empty() {
+                continue;
+            }
+            let mut counts = [0u32; BINS];
+            for v in &values {
+                let b = (((v - lo) / (hi - lo)) * BINS as f64).floor() as usize;
+                counts[b.min(BINS - 1)] += 1;
+            }
+            for (b, &k) in counts.iter().enumerate() {
+                if k == 0 {
+                    continue;
+                }
+                let x0 = lo + b as f64 * (hi - lo) / BINS as f64;
+                let x1 = lo + (b + 1) as f64 * (hi - lo) / BINS as f64;
+                let share = k as f64 / values.len() as f64;
+                let y = c * 100.0;
+                chart.cell(
+                    x0,
+                    y - 0.45 * spacing,
+                    x1,
+                    y + 0.45 * spacing,
+                    "#08519c",
+                    (0.1 + 2.0 * share).min(1.0),
+                );
+            }
+        }
+        let panel = chart.finish();
+        let (cx, cy) = ((n % cols) as f64 * pw, 30.0 + (n / cols) as f64 * ph);
+        let _ = writeln!(s, r#"<g transform="translate({cx:.0},{cy:.0})">"#);
+        s.push_str(&panel);
+        s.push_str("</g>\n");
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
 fn csv_field(s: &str) -> String {
     if s.contains([',', '"', '\n']) {
         format!("\"{}\"", s.replace('"', "\"\""))
@@ -398,90 +512,88 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles, ReportError> 
         .collect::<Result<_, _>>()?;
     std::fs::create_dir_all(out).map_err(io(out))?;
     let cells = cells(&exps);
+    let paired = is_paired(&exps);
     let budgets: Vec<u64> = cells
         .iter()
         .map(|c| c.budget)
         .collect::<BTreeSet<_>>()
         .into_iter()
         .collect();
-    let complexities: Vec<f64> = cells.iter().map(|c| c.complexity).collect();
+    let largest = budgets.last().copied().unwrap_or(0);
+    let mut complexities: Vec<f64> = cells.iter().map(|c| c.complexity).collect();
+    complexities.sort_by(f64::total_cmp);
+    complexities.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
     let range = (
-        complexities.iter().copied().fold(f64::INFINITY, f64::min),
-        complexities
-            .iter()
-            .copied()
-            .fold(f64::NEG_INFINITY, f64::max),
+        complexities.first().copied().unwrap_or(0.0),
+        complexities.last().copied().unwrap_or(1.0),
     );
     let finished = exps.iter().filter(|e| e.finished).count();
+    let analyses: Vec<BudgetAnalysis> = budgets
+        .iter()
+        .map(|&b| analyse(&cells, b, paired))
+        .collect();
 
     let mut figures: Vec<(String, String, String)> = Vec::new(); // (file, caption, svg)
-    let mut best_rows = Vec::new();
+    figures.push((
+        "fig9-hypervolume-vs-complexity.svg".into(),
+        "Mean population hypervolume at each budget against complexity; bars ± one standard deviation, shaded 95 % confidence interval (paper Fig. 9).".into(),
+        fig9(&cells, &budgets),
+    ));
+    figures.push((
+        "fig7-hypervolume-over-evaluations.svg".into(),
+        format!("Hypervolume of the population at every generation end, mean per complexity over its runs with the 95 % confidence band, to {largest} evaluations (paper Fig. 7)."),
+        fig7(&exps, &complexities, largest, range),
+    ));
     for &b in &budgets {
         figures.push((
-            format!("fig7-hypervolume-over-evaluations-e{b}.svg"),
-            format!("Hypervolume of the kept evaluations so far over the run, budget {b}: mean per complexity with its 95 % confidence band (paper Fig. 7)."),
-            fig7(&exps, &cells, b, range),
+            format!("fig8-hypervolume-e{b}.svg"),
+            format!("Population hypervolume at {b} evaluations per complexity: box (quartiles), bar (median), cross (mean), whiskers (min–max), dots (runs) (paper Fig. 8)."),
+            fig8(&cells, b, range),
         ));
-        figures.push((
-            format!("fig8-final-hypervolume-e{b}.svg"),
-            format!("Hypervolume of the final population per complexity, budget {b}: box (quartiles), bar (median), cross (mean), whiskers (min–max), dots (runs) (paper Fig. 8)."),
-            fig8(&exps, &cells, b, range),
-        ));
-        // The best complexity (highest mean final hypervolume; else the longest run so far).
-        let best_cell = cells.iter().filter(|c| c.budget == b).max_by(|x, y| {
-            let m = |c: &Cell| Stats::of(&c.finals(&exps)).map(|s| s.mean).unwrap_or(-1.0);
-            m(x).total_cmp(&m(y))
-        });
-        if let Some(cell) = best_cell {
-            let best_run = cell.runs.iter().copied().max_by(|&x, &y| {
-                let v = |i: usize| {
-                    exps[i]
-                        .final_hv
-                        .or(exps[i].archive_hv.last().copied())
-                        .unwrap_or(0.0)
-                };
-                v(x).total_cmp(&v(y))
-            });
-            if let Some(r) = best_run {
-                figures.push((
-                    format!("pareto-e{b}.svg"),
-                    format!(
-                        "Pareto front of the best run ({}) of the best complexity ({}) for budget {b}, over all its evaluations.",
-                        name_of(&exps[r]),
-                        pct(cell.complexity)
-                    ),
-                    pareto(&exps[r]),
-                ));
-            }
-            figures.push((
-                format!("fig10-parameters-e{b}.svg"),
-                format!(
-                    "Gait parameter values tried over the run (2-D histogram, darker = more), complexity {}, budget {b}, pooled over its {} runs (paper Fig. 10).",
-                    pct(cell.complexity),
-                    cell.runs.len()
-                ),
-                parameters(
-                    &exps,
-                    &cell.runs,
-                    &format!(
-                        "Parameters over the run: complexity {}, budget {b}",
-                        pct(cell.complexity)
-                    ),
-                ),
-            ));
-            let s = Stats::of(&cell.finals(&exps));
-            best_rows.push((b, cell.complexity, s));
-        }
     }
-    // Fig. 9 first: it sums up the grid.
-    figures.insert(
-        0,
-        (
-            "fig9-hypervolume-vs-complexity.svg".into(),
-            "Mean final hypervolume against complexity per budget; bars ± one standard deviation, shaded 95 % confidence interval (paper Fig. 9).".into(),
-            fig9(&exps, &cells, &budgets),
-        ),
-    );
+    figures.push((
+        "fig10-final-parameters.svg".into(),
+        "Gait parameters of the final populations: per parameter a histogram of the members' values for each complexity, pooled over its finished runs (darker = a larger share).".into(),
+        final_parameters(&exps, &complexities),
+    ));
+    // The best cell at the largest budget: its best run's front and its parameters over the run.
+    let best_cell = cells.iter().filter(|c| c.budget == largest).max_by(|x, y| {
+        let m = |c: &Cell| Stats::of(&c.finals()).map(|s| s.mean).unwrap_or(f64::MIN);
+        m(x).total_cmp(&m(y))
+    });
+    if let Some(cell) = best_cell {
+        let best_run = cell
+            .values
+            .iter()
+            .max_by(|x, y| x.2.total_cmp(&y.2))
+            .map(|v| v.1)
+            .or_else(|| cell.runs.first().copied());
+        if let Some(r) = best_run {
+            figures.push((
+                format!("pareto-e{largest}.svg"),
+                format!(
+                    "Pareto front of the best run ({}) of the complexity with the highest mean at {largest} evaluations ({}), over all its evaluations.",
+                    name_of(&exps[r]),
+                    pct(cell.complexity)
+                ),
+                pareto(&exps[r]),
+            ));
+        }
+        let runs: Vec<usize> = cell.values.iter().map(|v| v.1).collect();
+        figures.push((
+            format!("parameters-over-the-run-c{}.svg", cell.complexity),
+            format!(
+                "Gait parameter values tried over the run (2-D histogram, darker = more), complexity {}, pooled over its {} runs.",
+                pct(cell.complexity),
+                runs.len()
+            ),
+            parameters(
+                &exps,
+                &runs,
+                &format!("Parameters over the run: complexity {}", pct(cell.complexity)),
+            ),
+        ));
+    }
 
     let mut svgs = Vec::new();
     for (file, _, svg) in &figures {
@@ -490,20 +602,55 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles, ReportError> 
         svgs.push(p);
     }
 
-    // CSVs.
+    let csv_files = csvs(&exps, &cells, &analyses);
+    let mut csv_paths = Vec::new();
+    for (file, text, _) in &csv_files {
+        let p = out.join(file);
+        std::fs::write(&p, text).map_err(io(&p))?;
+        csv_paths.push(p);
+    }
+    let html = out.join("index.html");
+    let page = html_page(
+        dir,
+        &exps,
+        &complexities,
+        &budgets,
+        &analyses,
+        &figures,
+        &csv_files,
+        finished,
+        paired,
+    );
+    std::fs::write(&html, page).map_err(io(&html))?;
+    Ok(ReportFiles {
+        html,
+        svgs,
+        csvs: csv_paths,
+        experiments: exps.len(),
+        finished,
+    })
+}
+
+/// The report's CSVs: (file, text, what it holds).
+fn csvs(
+    exps: &[ExperimentData],
+    cells: &[Cell],
+    analyses: &[BudgetAnalysis],
+) -> Vec<(&'static str, String, &'static str)> {
     let mut per_eval = String::from(
-        "experiment,complexity,budget,seed,population,evaluation,generation,speed_m_per_min,stability,archive_hypervolume,population_hypervolume\n",
+        "experiment,complexity,evaluations,seed,population,evaluation,generation,speed_m_per_min,stability,archive_hypervolume,population_hypervolume\n",
     );
-    let mut params_csv = String::from("experiment,complexity,budget,evaluation,parameter,value\n");
+    let mut generations =
+        String::from("experiment,complexity,seed,population,evaluations,population_hypervolume\n");
+    let mut params_csv = String::from("experiment,complexity,evaluation,parameter,value\n");
     let mut per_exp = String::from(
-        "experiment,complexity,budget,seed,population,evaluations,finished,final_hypervolume,front_size\n",
+        "experiment,complexity,evaluations,budgets,seed,population,kept,finished,final_hypervolume,front_size\n",
     );
-    for e in &exps {
+    for e in exps {
         let name = csv_field(&name_of(e));
         let c = &e.config;
         for (k, (ev, hv)) in e.kept.iter().zip(&e.archive_hv).enumerate() {
             let n = (k + 1) as u64;
-            let pop_hv = e.population_hv.iter().find(|(at, _)| *at == n).map(|p| p.1);
             let _ = writeln!(
                 per_eval,
                 "{name},{},{},{},{},{n},{},{},{},{hv},{}",
@@ -514,23 +661,36 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles, ReportError> 
                 ev.generation,
                 ev.objectives[0],
                 ev.objectives[1],
-                opt(pop_hv)
+                opt(e.hypervolume_at(n))
             );
             for (p, v) in &ev.phenotype {
                 let _ = writeln!(
                     params_csv,
-                    "{name},{},{},{n},{},{v}",
+                    "{name},{},{n},{},{v}",
                     c.complexity,
-                    c.evaluations,
                     csv_field(p)
                 );
             }
         }
+        for (at, hv) in &e.population_hv {
+            let _ = writeln!(
+                generations,
+                "{name},{},{},{},{at},{hv}",
+                c.complexity, c.seed, e.population
+            );
+        }
         let _ = writeln!(
             per_exp,
-            "{name},{},{},{},{},{},{},{},{}",
+            "{name},{},{},{},{},{},{},{},{},{}",
             c.complexity,
             c.evaluations,
+            csv_field(
+                &c.read_budgets()
+                    .iter()
+                    .map(|b| b.to_string())
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            ),
             c.seed,
             e.population,
             e.kept.len(),
@@ -539,136 +699,167 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles, ReportError> 
             e.front.len()
         );
     }
-    let mut per_cell =
-        String::from("budget,complexity,runs,finished,mean,sd,ci95,min,q1,median,q3,max\n");
-    for cell in &cells {
-        let f = cell.finals(&exps);
-        match Stats::of(&f) {
-            Some(s) => {
-                let _ = writeln!(
-                    per_cell,
-                    "{},{},{},{},{},{},{},{},{},{},{},{}",
-                    cell.budget,
-                    cell.complexity,
-                    cell.runs.len(),
-                    s.n,
-                    s.mean,
-                    s.sd,
-                    s.ci95,
-                    s.min,
-                    s.q1,
-                    s.median,
-                    s.q3,
-                    s.max
-                );
-            }
-            None => {
-                let _ = writeln!(
-                    per_cell,
-                    "{},{},{},0,,,,,,,,",
-                    cell.budget,
-                    cell.complexity,
-                    cell.runs.len()
-                );
-            }
+    let mut per_cell = String::from(
+        "budget,complexity,runs,n,mean,sd,ci95_low,ci95_high,min,q1,median,q3,max,probability_best,p_against_best,holm_p_against_best\n",
+    );
+    for a in analyses {
+        for row in &a.rows {
+            let runs = cells
+                .iter()
+                .find(|c| c.budget == a.budget && (c.complexity - row.complexity).abs() < 1e-9)
+                .map(|c| c.runs.len())
+                .unwrap_or(0);
+            let stats = row
+                .stats
+                .map(|s| {
+                    format!(
+                        "{},{},{},{},{},{},{},{},{},{}",
+                        s.n,
+                        s.mean,
+                        s.sd,
+                        opt(row.interval.map(|i| i.0)),
+                        opt(row.interval.map(|i| i.1)),
+                        s.min,
+                        s.q1,
+                        s.median,
+                        s.q3,
+                        s.max
+                    )
+                })
+                .unwrap_or_else(|| "0,,,,,,,,,".into());
+            let _ = writeln!(
+                per_cell,
+                "{},{},{runs},{stats},{},{},{}",
+                a.budget,
+                row.complexity,
+                row.probability_best,
+                opt(row.against_best.map(|t| t.p_value)),
+                opt(row.holm_p)
+            );
         }
     }
-    let csv_files = [
-        ("cells.csv", per_cell, "per budget and complexity: statistics of the final hypervolume"),
-        ("experiments.csv", per_exp, "per experiment: final hypervolume and front size"),
-        ("hypervolume.csv", per_eval, "per kept evaluation: objectives, hypervolume of the evaluations so far, hypervolume of the population at generation ends"),
-        ("parameters.csv", params_csv, "per kept evaluation and gait parameter: its value"),
-    ];
-    let mut csvs = Vec::new();
-    for (file, text, _) in &csv_files {
-        let p = out.join(file);
-        std::fs::write(&p, text).map_err(io(&p))?;
-        csvs.push(p);
+    let mut tests =
+        String::from("budget,design,runs,omnibus_test,statistic,p_value,pairwise_test,verdict\n");
+    for a in analyses {
+        let _ = writeln!(
+            tests,
+            "{},{},{},{},{},{},{},{}",
+            a.budget,
+            if a.paired { "paired" } else { "independent" },
+            a.runs,
+            a.omnibus.map(|o| o.0).unwrap_or(""),
+            opt(a.omnibus.map(|o| o.1.statistic)),
+            opt(a.omnibus.map(|o| o.1.p_value)),
+            a.pairwise,
+            csv_field(&a.verdict_text())
+        );
     }
+    vec![
+        ("tests.csv", tests, "per budget: the omnibus test over the complexities and the verdict"),
+        ("cells.csv", per_cell, "per budget and complexity: statistics of the population hypervolume, the probability of being best, the test against the best (raw and Holm-adjusted p)"),
+        ("experiments.csv", per_exp, "per experiment: budgets read, final hypervolume and front size"),
+        ("generations.csv", generations, "per experiment and generation end: the population's hypervolume"),
+        ("hypervolume.csv", per_eval, "per kept evaluation: objectives, hypervolume of the evaluations so far, and at generation ends the population's"),
+        ("parameters.csv", params_csv, "per kept evaluation and gait parameter: its value"),
+    ]
+}
 
-    // HTML.
+/// The report's HTML page.
+#[allow(clippy::too_many_arguments)]
+fn html_page(
+    dir: &Path,
+    exps: &[ExperimentData],
+    complexities: &[f64],
+    budgets: &[u64],
+    analyses: &[BudgetAnalysis],
+    figures: &[(String, String, String)],
+    csv_files: &[(&'static str, String, &'static str)],
+    finished: usize,
+    paired: bool,
+) -> String {
     let mut h = String::new();
     let _ = writeln!(
         h,
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\"/>\n<title>dyret report: {}</title>\n<style>body{{font-family:sans-serif;max-width:1040px;margin:2em auto;padding:0 1em}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}figure{{margin:1.5em 0}}figcaption{{color:#444;max-width:760px}}</style>\n</head>\n<body>",
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\"/>\n<title>dyret report: {}</title>\n<style>body{{font-family:sans-serif;max-width:1040px;margin:2em auto;padding:0 1em}}table{{border-collapse:collapse;margin:0.5em 0}}td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}td.l{{text-align:left}}figure{{margin:1.5em 0}}figcaption{{color:#444;max-width:760px}}</style>\n</head>\n<body>",
         esc(&dir.display().to_string())
     );
     let _ = writeln!(
         h,
-        "<h1>dyret report</h1>\n<p>{} in <code>{}</code> ({finished} finished; unfinished ones appear in the curves only). Budgets: {}. Complexities: {}. Hypervolume reference point: speed {} m/min, stability {}.</p>",
+        "<h1>dyret report</h1>\n<p>{} in <code>{}</code> ({finished} finished; unfinished ones count at the budgets they reached). Budgets: {}. Complexities: {}. Design: {}. Hypervolume of the population at the reference point speed {} m/min, stability {}.</p>",
         if exps.len() == 1 { "1 experiment".to_string() } else { format!("{} experiments", exps.len()) },
         esc(&dir.display().to_string()),
         budgets.iter().map(|b| b.to_string()).collect::<Vec<_>>().join(", "),
-        complexities
-            .iter()
-            .map(|c| pct(*c))
-            .collect::<BTreeSet<_>>()
-            .into_iter()
-            .collect::<Vec<_>>()
-            .join(", "),
+        complexities.iter().map(|c| pct(*c)).collect::<Vec<_>>().join(", "),
+        if paired {
+            "paired (every complexity has the same seeds): Friedman test over the complexities, Wilcoxon signed-rank tests against the best"
+        } else {
+            "independent runs: Kruskal–Wallis test over the complexities, Mann–Whitney U tests against the best"
+        },
         PAPER_REFERENCE[0],
         PAPER_REFERENCE[1]
     );
     let _ = writeln!(
         h,
-        "<h2>Best complexity per budget</h2>\n<table>\n<tr><th>budget</th><th>best complexity here</th><th>mean final hypervolume</th><th>95 % CI</th><th>runs</th><th>paper's best</th></tr>"
+        "<h2>Best complexity per budget</h2>\n<p>The complexity with the highest mean is called best only where the omnibus test rejects at 5 %; the complexities whose Holm-adjusted test against it does not reject are listed with it. P(best) is the bootstrap probability ({} resamples) that a complexity has the highest mean.</p>\n<table>\n<tr><th>budget</th><th>runs</th><th>verdict</th><th>highest mean</th><th>its P(best)</th><th>paper's best</th></tr>",
+        analysis::BOOTSTRAP_RESAMPLES
     );
-    for (b, c, s) in &best_rows {
-        let (m, ci, n) = s
-            // One run has no spread: no "± 0" that reads like a measured one.
-            .map(|s| {
-                let ci = if s.n > 1 {
-                    format!("± {:.4}", s.ci95)
-                } else {
-                    "– (one run)".into()
-                };
-                (format!("{:.4}", s.mean), ci, s.n)
-            })
-            .unwrap_or_else(|| ("–".into(), "–".into(), 0));
+    for a in analyses {
+        let top = a.rows.iter().filter(|r| r.stats.is_some()).max_by(|x, y| {
+            let m = |r: &analysis::ComplexityRow| r.stats.map(|s| s.mean).unwrap_or(f64::MIN);
+            m(x).total_cmp(&m(y))
+        });
         let _ = writeln!(
             h,
-            "<tr><td>{b}</td><td>{}</td><td>{m}</td><td>{ci}</td><td>{n}</td><td>{}</td></tr>",
-            if n > 0 { pct(*c) } else { "–".into() },
-            paper_best(*b).unwrap_or("–")
+            "<tr><td>{}</td><td>{}</td><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            a.budget,
+            a.runs,
+            esc(&a.verdict_text()),
+            top.map(|r| format!("{} ({:.3})", pct(r.complexity), r.stats.map(|s| s.mean).unwrap_or(0.0)))
+                .unwrap_or_else(|| "–".into()),
+            top.map(|r| format!("{:.2}", r.probability_best)).unwrap_or_else(|| "–".into()),
+            paper_best(a.budget).unwrap_or("–")
         );
     }
     let _ = writeln!(h, "</table>");
-    let _ = writeln!(
-        h,
-        "<h2>Final hypervolume (mean ± sd) per budget and complexity</h2>\n<table>\n<tr><th>budget \\ complexity</th>"
-    );
-    let cols: Vec<f64> = {
-        let mut v: Vec<f64> = complexities.clone();
-        v.sort_by(f64::total_cmp);
-        v.dedup();
-        v
-    };
-    for c in &cols {
-        let _ = write!(h, "<th>{}</th>", pct(*c));
-    }
-    let _ = writeln!(h, "</tr>");
-    for &b in &budgets {
-        let _ = write!(h, "<tr><th>{b}</th>");
-        for c in &cols {
-            let cell = cells
-                .iter()
-                .find(|x| x.budget == b && (x.complexity - c).abs() < 1e-9);
-            let text = cell
-                .and_then(|x| Stats::of(&x.finals(&exps)))
+    for a in analyses {
+        let _ = writeln!(
+            h,
+            "<h3>{} evaluations</h3>\n<p>{}: {}.</p>\n<table>\n<tr><th>complexity</th><th>runs</th><th>mean</th><th>95 % CI</th><th>median</th><th>sd</th><th>P(best)</th><th>{} p vs best</th><th>Holm-adjusted</th></tr>",
+            a.budget,
+            a.omnibus
+                .map(|(n, t)| format!("{n} statistic {:.3}, p = {}", t.statistic, p_text(t.p_value)))
+                .unwrap_or_else(|| "no omnibus test".into()),
+            esc(&a.verdict_text()),
+            a.pairwise
+        );
+        for r in &a.rows {
+            let (n, mean, median, sd) = r
+                .stats
                 .map(|s| {
-                    if s.n > 1 {
-                        format!("{:.3} ± {:.3}", s.mean, s.sd)
-                    } else {
-                        format!("{:.3} (one run)", s.mean)
-                    }
+                    (
+                        s.n.to_string(),
+                        format!("{:.3}", s.mean),
+                        format!("{:.3}", s.median),
+                        format!("{:.3}", s.sd),
+                    )
                 })
-                .unwrap_or_else(|| "–".into());
-            let _ = write!(h, "<td>{text}</td>");
+                .unwrap_or_else(|| ("0".into(), "–".into(), "–".into(), "–".into()));
+            let _ = writeln!(
+                h,
+                "<tr><td>{}</td><td>{n}</td><td>{mean}</td><td>{}</td><td>{median}</td><td>{sd}</td><td>{:.2}</td><td>{}</td><td>{}</td></tr>",
+                pct(r.complexity),
+                r.interval
+                    .map(|(lo, hi)| format!("{lo:.3} – {hi:.3}"))
+                    .unwrap_or_else(|| "–".into()),
+                r.probability_best,
+                r.against_best.map(|t| p_text(t.p_value)).unwrap_or_else(|| "–".into()),
+                r.holm_p.map(p_text).unwrap_or_else(|| "–".into()),
+            );
         }
-        let _ = writeln!(h, "</tr>");
+        let _ = writeln!(h, "</table>");
     }
-    let _ = writeln!(h, "</table>\n<h2>Figures</h2>");
-    for (file, caption, svg) in &figures {
+    let _ = writeln!(h, "<h2>Figures</h2>");
+    for (file, caption, svg) in figures {
         let _ = writeln!(
             h,
             "<figure id=\"{}\">\n{}<figcaption>{} (<a href=\"{}\">{}</a>)</figcaption>\n</figure>",
@@ -680,7 +871,7 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles, ReportError> 
         );
     }
     let _ = writeln!(h, "<h2>Data</h2>\n<ul>");
-    for (file, _, what) in &csv_files {
+    for (file, _, what) in csv_files {
         let _ = writeln!(
             h,
             "<li><a href=\"{}\">{}</a>: {}</li>",
@@ -690,13 +881,5 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles, ReportError> 
         );
     }
     let _ = writeln!(h, "</ul>\n</body>\n</html>");
-    let html = out.join("index.html");
-    std::fs::write(&html, h).map_err(io(&html))?;
-    Ok(ReportFiles {
-        html,
-        svgs,
-        csvs,
-        experiments: exps.len(),
-        finished,
-    })
+    h
 }
