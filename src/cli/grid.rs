@@ -28,7 +28,11 @@ use super::values::plural;
 
 /// Arguments of `dyret grid`.
 #[derive(clap::Args, Debug)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 pub struct GridArgs {
+    /// `status` or `task` instead of running a grid.
+    #[command(subcommand)]
+    pub command: Option<GridCommand>,
     /// Gait complexities, comma-separated, each a fraction in [0, 1] (0–100 %).
     #[arg(long, value_delimiter = ',', required = true, value_parser = super::values::complexity)]
     pub complexities: Vec<f64>,
@@ -38,8 +42,8 @@ pub struct GridArgs {
     #[arg(long, value_delimiter = ',', required = true)]
     pub budgets: Vec<u64>,
     /// Runs per complexity.
-    #[arg(long)]
-    pub runs: u64,
+    #[arg(long, required = true)]
+    pub runs: Option<u64>,
     /// Worker threads (0: all cores). The results are the same for any number.
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
@@ -52,8 +56,13 @@ pub struct GridArgs {
     #[arg(long)]
     pub paired: bool,
     /// State directory holding the grid's experiment directories.
-    #[arg(long = "state-dir", visible_alias = "out", value_name = "DIR")]
-    pub out: PathBuf,
+    #[arg(
+        long = "state-dir",
+        visible_alias = "out",
+        value_name = "DIR",
+        required = true
+    )]
+    pub out: Option<PathBuf>,
     /// Evaluation timeout, s (the paper's 10 s; shorter for quick tests).
     #[arg(long, default_value_t = 10.0, hide = true)]
     pub timeout_s: f64,
@@ -80,6 +89,30 @@ pub struct GridArgs {
     /// The evolutionary operators.
     #[command(flatten)]
     pub operators: super::operators::OperatorArgs,
+    /// Running on a SLURM cluster.
+    #[command(flatten)]
+    pub slurm: super::grid_slurm::SlurmArgs,
+}
+
+/// `dyret grid status|task`.
+#[derive(clap::Subcommand, Debug)]
+pub enum GridCommand {
+    /// Per cell of a grid directory: done, running, failed or missing, evaluations, SLURM jobs.
+    Status(super::grid_slurm::StatusArgs),
+    /// Run one cell of a grid directory's manifest (what a SLURM array task runs).
+    #[command(hide = true)]
+    Task(super::grid_slurm::TaskArgs),
+}
+
+impl GridArgs {
+    /// The grid directory.
+    pub fn out(&self) -> anyhow::Result<&Path> {
+        self.out.as_deref().context("--state-dir is required")
+    }
+
+    fn runs(&self) -> anyhow::Result<u64> {
+        self.runs.context("--runs is required")
+    }
 }
 
 /// splitmix64 of the pair: the seed of run `run` of a grid with base seed `base` (`--paired`).
@@ -122,7 +155,8 @@ pub fn cell_id(args: &GridArgs, complexity: f64, run: u64) -> String {
 
 /// Every experiment of the grid, validated.
 fn configs(args: &GridArgs) -> anyhow::Result<Vec<ExperimentConfig>> {
-    if args.runs == 0 {
+    let runs = args.runs()?;
+    if runs == 0 {
         bail!("--runs must be at least 1");
     }
     let mut budgets = args.budgets.clone();
@@ -136,7 +170,7 @@ fn configs(args: &GridArgs) -> anyhow::Result<Vec<ExperimentConfig>> {
     };
     let mut out = Vec::new();
     for &complexity in &args.complexities {
-        for run in 0..args.runs {
+        for run in 0..runs {
             let id = cell_id(args, complexity, run);
             let seed = cell_seed(args.seed, complexity, run, args.paired);
             let mut c = ExperimentConfig::new(&id, complexity, largest, seed);
@@ -194,11 +228,11 @@ impl Operator for Counting<'_> {
 }
 
 /// What a finished job reports.
-struct Done {
-    id: String,
-    hypervolume: f64,
-    evaluations: u64,
-    seconds: f64,
+pub(super) struct Done {
+    pub(super) id: String,
+    pub(super) hypervolume: f64,
+    pub(super) evaluations: u64,
+    pub(super) seconds: f64,
 }
 
 /// Removes the sample files of a finished experiment (see `--discard-samples`), and the
@@ -213,7 +247,8 @@ fn discard_samples(dir: &Path) -> anyhow::Result<()> {
     }
 }
 
-fn run_one(
+/// Runs (or resumes) one experiment of a grid to its end.
+pub(super) fn run_one(
     out: &Path,
     config: ExperimentConfig,
     threads: usize,
@@ -259,18 +294,31 @@ fn run_one(
 
 /// Runs `dyret grid`.
 pub fn run(args: &GridArgs) -> anyhow::Result<()> {
+    match &args.command {
+        Some(GridCommand::Status(s)) => return super::grid_slurm::status(s),
+        Some(GridCommand::Task(t)) => return super::grid_slurm::run_task(t),
+        None => {}
+    }
     let all = configs(args)?;
     if args.dry_run {
         return dry_run(args, &all);
     }
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
+    if args.slurm.slurm {
+        return super::grid_slurm::write_and_submit(args, &all);
+    }
+    let out = args.out()?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    // The manifest, as a cluster run writes it: `dyret grid status` then works here too.
+    let mut manifest = super::grid_slurm::Manifest::read(out)?;
+    manifest.merge(&all)?;
+    manifest.discard_samples |= args.discard_samples;
+    manifest.write(out)?;
     let total: u64 = all.iter().map(|c| c.evaluations).sum();
     let mut done_evals = 0u64;
     let mut finished = 0usize;
     let mut jobs = Vec::new();
     for config in all.iter().cloned() {
-        let dir = args.out.join(&config.id);
+        let dir = out.join(&config.id);
         if dir.join("config.json").exists() {
             let view = dyret::supervisor::show_experiment(&dir)
                 .with_context(|| format!("reading {}", dir.display()))?;
@@ -303,7 +351,7 @@ pub fn run(args: &GridArgs) -> anyhow::Result<()> {
     };
     eprintln!(
         "grid in {}: {} ({finished} finished, {} to run), {done_evals}/{total} evaluations done, {}",
-        args.out.display(),
+        out.display(),
         plural(all.len() as u64, "experiment"),
         jobs.len(),
         plural(threads as u64, "thread")
@@ -344,7 +392,7 @@ pub fn run(args: &GridArgs) -> anyhow::Result<()> {
                 // Spare threads (fewer experiments left than workers) go to the generations.
                 let left = n_jobs - i;
                 let per_job = (threads / left.min(workers).max(1)).max(1);
-                let result = run_one(&args.out, config, per_job, args.discard_samples, &bar);
+                let result = run_one(out, config, per_job, args.discard_samples, &bar);
                 match result {
                     Ok(d) => {
                         let n = finished_count.fetch_add(1, Ordering::SeqCst) + 1;
@@ -398,7 +446,7 @@ fn dry_run(args: &GridArgs, all: &[ExperimentConfig]) -> anyhow::Result<()> {
         "{} ({} complexities × {} runs) to {} evaluations each, read at budgets {}: {evaluations} evaluations",
         plural(all.len() as u64, "experiment"),
         complexities.len(),
-        args.runs,
+        args.runs()?,
         all.first().map(|c| c.evaluations).unwrap_or(0),
         {
             let mut b = args.budgets.clone();
