@@ -339,12 +339,19 @@ fn a_stall_longer_than_the_bus_watchdog_ends_the_walk_and_re_arms_it() {
     assert!(detail.contains("re-armed"), "{detail}");
     assert!(invalidated, "the walk was running");
     wait_state(&d, RobotState::Holding, Duration::from_secs(5));
-    for id in 0..12 {
-        assert_eq!(
-            servo_byte(&d, id, mx::BUS_WATCHDOG.address),
-            armed,
-            "servo {id}"
-        );
+    // Every watchdog armed again. Polled: now and then (about 1 run in 20 under load) a servo
+    // still reads tripped when the state is already Holding, and the daemon's periodic check
+    // re-arms it a few ticks later.
+    let end = Instant::now() + Duration::from_secs(10);
+    loop {
+        let bytes: Vec<u8> = (0..12)
+            .map(|id| servo_byte(&d, id, mx::BUS_WATCHDOG.address))
+            .collect();
+        if bytes.iter().all(|b| *b == armed) {
+            break;
+        }
+        assert!(Instant::now() < end, "watchdogs not re-armed: {bytes:?}");
+        std::thread::sleep(Duration::from_millis(5));
     }
     // Goals take effect again: a new walk moves the goals.
     let g0 = servo_torque_and_goal(&d, 1).1;
