@@ -6,13 +6,21 @@
 #   scripts/slurm-single-node.sh start     # configure, start munged, slurmctld, slurmd; wait idle
 #   scripts/slurm-single-node.sh stop
 #
+# Its configuration is private, /var/lib/dyret-slurm/slurm.conf (the system's /etc/slurm is left
+# alone): SLURM's commands find it through SLURM_CONF, which the caller exports (`.ci/run` does).
 # Processes are tracked without cgroups (proctrack/linuxproc, task/none), so it runs in a
-# container too. Loopback only: the controller and the node are this host's name on 127.0.0.1.
+# container too. Loopback only: the controller and the node are this host on 127.0.0.1.
 set -euo pipefail
 
-conf_dir=/etc/slurm
 state=/var/lib/dyret-slurm
+conf=$state/slurm.conf
 log=/var/log/dyret-slurm
+export SLURM_CONF=$conf
+
+if [ "$(id -u)" != 0 ]; then
+  echo "$0: needs root (it installs packages and runs slurmctld and slurmd)" >&2
+  exit 1
+fi
 
 install() {
   local missing=()
@@ -32,8 +40,6 @@ start() {
   cpus=$(nproc)
   mem=$(( $(awk '/MemTotal/ {print $2}' /proc/meminfo) / 1024 / 2 ))
   mkdir -p "$state/ctld" "$state/d" "$log" /run/munge /var/lib/munge /var/log/munge /etc/munge
-  # The node name must resolve to loopback.
-  grep -qE "^127\.0\.0\.1[[:space:]].*\b$host\b" /etc/hosts || echo "127.0.0.1 $host" >> /etc/hosts
   if [ ! -s /etc/munge/munge.key ]; then
     dd if=/dev/urandom of=/etc/munge/munge.key bs=1024 count=1 status=none
   fi
@@ -42,7 +48,7 @@ start() {
   chmod 0755 /run/munge
   pgrep -x munged >/dev/null || su -s /bin/sh munge -c /usr/sbin/munged \
     || /usr/sbin/munged --force
-  cat > "$conf_dir/slurm.conf" <<CONF
+  cat > "$conf" <<CONF
 ClusterName=dyret-ci
 SlurmctldHost=$host(127.0.0.1)
 SlurmUser=root
@@ -67,8 +73,8 @@ MpiDefault=none
 NodeName=$host NodeAddr=127.0.0.1 CPUs=$cpus RealMemory=$mem State=UNKNOWN
 PartitionName=ci Nodes=$host Default=YES MaxTime=INFINITE State=UP
 CONF
-  pgrep -x slurmctld >/dev/null || /usr/sbin/slurmctld
-  pgrep -x slurmd >/dev/null || /usr/sbin/slurmd
+  running /run/dyret-slurmctld.pid || /usr/sbin/slurmctld -f "$conf"
+  running /run/dyret-slurmd.pid || /usr/sbin/slurmd -f "$conf"
   for _ in $(seq 1 60); do
     if sinfo -h -o %t 2>/dev/null | grep -qE '^(idle|mix|alloc)'; then
       sinfo
@@ -83,9 +89,15 @@ CONF
   return 1
 }
 
+# Whether the daemon of this pid file runs.
+running() {
+  [ -s "$1" ] && kill -0 "$(cat "$1")" 2>/dev/null
+}
+
 stop() {
-  pkill -x slurmd || true
-  pkill -x slurmctld || true
+  for pid in /run/dyret-slurmd.pid /run/dyret-slurmctld.pid; do
+    if running "$pid"; then kill "$(cat "$pid")" || true; fi
+  done
 }
 
 case "${1:-}" in

@@ -52,11 +52,26 @@ for n1, n2, shift, decimals in [(5, 6, 1.0, None), (8, 12, 0.5, None), (10, 10, 
                                   "p_value": float(r.pvalue)})
 
 for n, shift, decimals in [(10, 0.6, None), (25, 0.3, None), (8, 0.5, 1), (12, 0.2, 0),
-                           (30, 0.4, 1), (6, 0.0, None)]:
+                           (30, 0.4, 1), (6, 0.0, None), (60, 0.2, None)]:
     x, y = sample(n, shift, decimals), sample(n, 0.0, decimals)
     r = stats.wilcoxon(x, y)
     cases["wilcoxon"].append({"x": x, "y": y, "statistic": float(r.statistic),
                               "p_value": float(r.pvalue)})
+
+# 14 pairs, one of them equal (a zero): more than 13 pairs, so the normal approximation.
+x = sample(14, 0.3)
+y = sample(14)
+y[5] = x[5]
+r = stats.wilcoxon(x, y)
+cases["wilcoxon"].append({"x": x, "y": y, "statistic": float(r.statistic),
+                          "p_value": float(r.pvalue)})
+# 13 pairs with a zero: the exact permutation test.
+x = sample(13, 0.5)
+y = sample(13)
+y[2] = x[2]
+r = stats.wilcoxon(x, y)
+cases["wilcoxon"].append({"x": x, "y": y, "statistic": float(r.statistic),
+                          "p_value": float(r.pvalue)})
 
 for df in [1, 2, 4, 9, 24, 120]:
     cases["t975"].append({"df": df, "value": float(stats.t.ppf(0.975, df))})

@@ -39,8 +39,8 @@ enum Command {
     Sim(cli::sim::SimArgs),
     /// Run (or resume) an experiment: NSGA-II over gaits, on the simulated robot with `--sim`.
     Evolve(cli::evolve::EvolveArgs),
-    /// Run (or resume) the paper's simulation study: complexities × budgets × runs, one
-    /// experiment directory each (see docs/grid.md).
+    /// Run (or resume) the paper's simulation study: complexities × runs, one experiment
+    /// directory each, read at every budget along the run (see docs/grid.md); `grid status`.
     #[cfg(feature = "sim")]
     Grid(cli::grid::GridArgs),
     /// Write SVG plots, an HTML page and CSVs for an experiment or a grid directory.

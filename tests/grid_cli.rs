@@ -327,9 +327,9 @@ fn seeds_are_independent_per_cell_unless_paired_and_budgets_are_read_along() {
 }
 
 #[test]
-fn old_per_budget_experiments_still_report_each_seed_once() {
-    // Before budgets were read along runs, a grid held one experiment per budget; the shorter
-    // one is the start of the longer one with its seed, so the report counts that seed once.
+fn per_budget_experiments_still_report_and_mixed_options_are_refused() {
+    // Before budgets were read along runs, a grid held one experiment per budget (here two with
+    // one seed): each budget reads from its own experiment.
     let tmp = tempfile::tempdir().unwrap();
     let state = tmp.path().join("old");
     for evaluations in ["8", "16"] {
@@ -364,6 +364,36 @@ fn old_per_budget_experiments_still_report_each_seed_once() {
     let cells = parse_csv(&report.join("cells.csv"));
     let n = column(&cells, "n");
     assert_eq!(n, vec![1.0, 1.0], "budget 8 and budget 16, one seed each");
+    // Another set of options in the same directory: the report says which and stops.
+    let out = Command::new(BIN)
+        .args(["evolve", "--sim", "--complexity", "0", "--evaluations", "8"])
+        .args([
+            "--seed",
+            "5",
+            "--timeout-s",
+            "1",
+            "--json",
+            "--no-noise",
+            "--state-dir",
+        ])
+        .arg(&state)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = Command::new(BIN)
+        .arg("report")
+        .arg(&state)
+        .arg("--out")
+        .arg(&report)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("sim_noise"), "{err}");
 }
 
 #[test]

@@ -142,6 +142,10 @@ fn a_grid_on_slurm_with_a_cancelled_task_resubmitted_equals_the_local_grid() {
         Duration::from_secs(300),
         || !squeue_has(&first),
     );
+    assert!(
+        !cluster.join(victim).join("summary.json").exists(),
+        "the cell finished before it was cancelled"
+    );
     let before = states(&cluster);
     for (id, state) in &before {
         let want = if id == victim { "failed" } else { "done" };

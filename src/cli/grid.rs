@@ -4,7 +4,7 @@
 //! progress bar. See `docs/grid.md`.
 //!
 //! Threads: the experiments are independent, so the pool of `--threads` workers takes whole
-//! experiments, largest population first (each then evaluates sequentially, one world per worker:
+//! experiments, highest complexity first (each then evaluates sequentially, one world per worker:
 //! no idle thread inside a generation). When fewer experiments are left than workers, each one
 //! gets the spare threads for its generations ([`ParallelSimEvaluator`]). Either way every
 //! experiment's result is a pure function of its configuration, so the thread count changes
@@ -292,6 +292,29 @@ pub(super) fn run_one(
     }
 }
 
+/// Stops a grid from mixing into a directory of per-budget experiments (the layout before
+/// budgets were read along runs, same seed per run): its report would pool two designs.
+fn refuse_per_budget_layout(out: &Path) -> anyhow::Result<()> {
+    let Ok(listing) = dyret::supervisor::list_experiments(out) else {
+        return Ok(());
+    };
+    if let Some(old) = listing.iter().find(|l| {
+        l.view.as_ref().is_ok_and(|v| {
+            v.config.budgets.is_empty()
+                && v.config.description.starts_with("dyret grid: complexity")
+                && v.config.description.contains(", budget ")
+        })
+    }) {
+        bail!(
+            "{} holds per-budget grid experiments ({}), written before budgets were read along \
+             each run; give this grid another --state-dir (`dyret report` still reads that one)",
+            out.display(),
+            old.dir.display()
+        );
+    }
+    Ok(())
+}
+
 /// Runs `dyret grid`.
 pub fn run(args: &GridArgs) -> anyhow::Result<()> {
     match &args.command {
@@ -307,6 +330,7 @@ pub fn run(args: &GridArgs) -> anyhow::Result<()> {
         return super::grid_slurm::write_and_submit(args, &all);
     }
     let out = args.out()?;
+    refuse_per_budget_layout(out)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     // The manifest, as a cluster run writes it: `dyret grid status` then works here too.
     let mut manifest = super::grid_slurm::Manifest::read(out)?;
@@ -464,9 +488,14 @@ fn dry_run(args: &GridArgs, all: &[ExperimentConfig]) -> anyhow::Result<()> {
         args.sample_evaluations
     );
     for &c in &complexities {
+        let spec = dyret::supervisor::EvalSpec {
+            timeout_s: args.timeout_s,
+            ..Default::default()
+        };
         let rate = super::sim_bench::evaluations_per_core_second(
             &world,
             c,
+            &spec,
             args.sample_evaluations.max(1),
             args.seed,
         )

@@ -240,7 +240,7 @@ fn submitted_jobs(dir: &Path, index: usize) -> Vec<String> {
 /// `None` where there is no `squeue`.
 fn queued_jobs() -> Option<Vec<String>> {
     let out = Command::new("squeue")
-        .args(["-h", "-r", "-o", "%i"])
+        .args(["--me", "-h", "-r", "-o", "%i"])
         .output()
         .ok()?;
     if !out.status.success() {
@@ -274,12 +274,11 @@ pub fn cell_state(dir: &Path, cell: &ManifestCell, queue: Option<&[String]>) -> 
         return (CellState::Running, evaluations);
     }
     let history = outcomes(dir, &cell.id);
-    // Queued or running under any job that was given this cell.
-    let queued = queue.is_some_and(|q| {
-        submitted_jobs(dir, cell.index)
-            .iter()
-            .any(|job| q.iter().any(|j| j == job))
-    });
+    // Queued or running under any job that was given this cell (by `--submit`, or the job the
+    // cell's last task recorded, which covers a script submitted by hand once it started).
+    let mut jobs = submitted_jobs(dir, cell.index);
+    jobs.extend(history.iter().rev().find_map(|o| o.job.clone()));
+    let queued = queue.is_some_and(|q| jobs.iter().any(|job| q.iter().any(|j| j == job)));
     match history.last().map(|o| o.event.as_str()) {
         _ if queued => (CellState::Running, evaluations),
         None => (CellState::Missing, evaluations),
@@ -292,14 +291,46 @@ pub fn write_and_submit(args: &GridArgs, configs: &[ExperimentConfig]) -> anyhow
     let dir = args.out()?;
     std::fs::create_dir_all(dir.join("slurm").join("logs"))
         .with_context(|| format!("creating {}", dir.join("slurm").display()))?;
-    let dir = dir
-        .canonicalize()
-        .with_context(|| format!("resolving {}", dir.display()))?;
+    // Absolute as given (not through symlinks, which a compute node may see elsewhere).
+    let dir = std::path::absolute(dir).with_context(|| format!("resolving {}", dir.display()))?;
+    let plain = dir.display().to_string();
+    if plain
+        .chars()
+        .any(|c| c.is_whitespace() || "'\"%\\$`".contains(c))
+    {
+        bail!(
+            "{plain}: a grid directory for SLURM must not contain spaces, quotes, %, $, ` or \\ \
+             (they would break the batch script's directives)"
+        );
+    }
+    for (flag, value) in [
+        ("--partition", &args.slurm.partition),
+        ("--time", &args.slurm.time),
+        ("--mem", &args.slurm.mem),
+        ("--account", &args.slurm.account),
+    ] {
+        if let Some(v) = value {
+            if v.is_empty()
+                || !v
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "_.:,-+".contains(c))
+            {
+                bail!("{flag} {v:?}: only letters, digits and _ . : , - + are allowed");
+            }
+        }
+    }
     let mut manifest = Manifest::read(&dir)?;
     manifest.merge(configs)?;
     manifest.discard_samples |= args.discard_samples;
     manifest.write(&dir)?;
     let queue = queued_jobs();
+    if queue.is_none() && args.slurm.submit {
+        bail!(
+            "squeue did not answer, so which cells still run or wait cannot be told; nothing was \
+             submitted (run `dyret grid status {}` once the controller answers)",
+            dir.display()
+        );
+    }
     let wanted: Vec<&ManifestCell> = manifest
         .cells
         .iter()
@@ -336,7 +367,7 @@ pub fn write_and_submit(args: &GridArgs, configs: &[ExperimentConfig]) -> anyhow
     script.push_str(&format!("#SBATCH --cpus-per-task={}\n", s.cpus_per_task));
     script.push_str("#SBATCH --ntasks=1\n");
     script.push_str(&format!(
-        "#SBATCH --output={}/slurm/logs/%A_%a.out\n",
+        "#SBATCH --output=\"{}/slurm/logs/%A_%a.out\"\n",
         dir.display()
     ));
     for (flag, value) in [

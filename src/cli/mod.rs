@@ -12,6 +12,7 @@ pub mod evolve_sim;
 pub mod gait;
 #[cfg(feature = "sim")]
 pub mod grid;
+#[cfg(feature = "sim")]
 pub mod grid_slurm;
 pub mod mocap;
 pub mod operators;

@@ -173,15 +173,16 @@ pub fn walk_gait(
 /// 10 s") per second of this thread's CPU (wall time where the system does not tell), each
 /// with its preparation, as the experiment runs them on one robot.
 fn main_job_evaluations_per_core_second(world: &WorldConfig, n: usize) -> anyhow::Result<f64> {
-    evaluations_per_core_second(world, 0.2, n, 1)
+    evaluations_per_core_second(world, 0.2, &EvalSpec::default(), n, 1)
 }
 
 /// Evaluations per second of this thread's CPU (wall time where the system does not tell) of
-/// `n` seeded random genotypes at `complexity`, "1 m or 10 s" each with its preparation, as an
-/// experiment runs them on one robot.
+/// `n` seeded random genotypes at `complexity`, each walked to `spec` (the paper's "1 m or 10
+/// s") with its preparation, as an experiment runs them on one robot.
 pub fn evaluations_per_core_second(
     world: &WorldConfig,
     complexity: f64,
+    spec: &EvalSpec,
     n: usize,
     seed: u64,
 ) -> anyhow::Result<f64> {
@@ -189,15 +190,14 @@ pub fn evaluations_per_core_second(
     let mut config = SimEvaluatorConfig::new(complexity, false);
     config.world = world.clone();
     let mut sim = SimEvaluator::new(config).context("bringing up the simulated robot")?;
-    let spec = EvalSpec::default();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let cpu0 = thread_cpu();
     let t0 = Instant::now();
     for _ in 0..n {
         let genotype: Vec<f64> = (0..16).map(|_| rng.random::<f64>()).collect();
-        sim.prepare(&genotype, &spec)
+        sim.prepare(&genotype, spec)
             .map_err(|e| anyhow::anyhow!("preparing an evaluation: {e:?}"))?;
-        match sim.evaluate(&genotype, &spec) {
+        match sim.evaluate(&genotype, spec) {
             Ok(_) | Err(EvalFault::Fell) => {}
             Err(e) => anyhow::bail!("an evaluation: {e:?}"),
         }

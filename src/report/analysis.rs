@@ -105,10 +105,13 @@ impl BudgetAnalysis {
     }
 }
 
-/// A p-value for people: three significant digits, or "< 0.0001".
+/// A p-value for people: two significant digits (three decimals at most above 0.001), or
+/// "< 0.0001".
 pub fn p_text(p: f64) -> String {
     if p < 1e-4 {
         "< 0.0001".into()
+    } else if p < 1e-3 {
+        format!("{p:.1e}")
     } else {
         format!("{:.3}", p)
             .trim_end_matches('0')
@@ -311,6 +314,14 @@ mod tests {
             assert!(p_best > 0.99, "{p_best}");
             assert!(a.rows[0].holm_p.unwrap() < ALPHA);
         }
+    }
+
+    #[test]
+    fn p_values_read_as_numbers() {
+        assert_eq!(p_text(0.59), "0.59");
+        assert_eq!(p_text(0.0503), "0.05");
+        assert_eq!(p_text(0.0004), "4.0e-4");
+        assert_eq!(p_text(0.00001), "< 0.0001");
     }
 
     #[test]

@@ -280,9 +280,8 @@ pub struct Cell {
     pub complexity: f64,
     /// Every experiment of this complexity that reads this budget (finished there or not).
     pub runs: Vec<usize>,
-    /// (seed, experiment, hypervolume) of the runs that got to the budget, by seed. A seed is
-    /// counted once: in a grid of separate per-budget experiments (the layout before budgets
-    /// were read along runs) a shorter experiment is the start of the longer one of its seed.
+    /// (seed, experiment, hypervolume) of the runs that got to the budget, by seed (a seed
+    /// counted once, from its longest experiment).
     pub values: Vec<(u64, usize, f64)>,
 }
 
@@ -314,8 +313,10 @@ pub fn cells(experiments: &[ExperimentData]) -> Vec<Cell> {
                 });
             cell.runs.push(i);
             if let Some(hv) = e.hypervolume_at(budget) {
-                if !cell.values.iter().any(|v| v.0 == e.config.seed) {
-                    cell.values.push((e.config.seed, i, hv));
+                match cell.values.iter_mut().find(|v| v.0 == e.config.seed) {
+                    Some(v) if experiments[v.1].kept.len() < e.kept.len() => *v = (v.0, i, hv),
+                    Some(_) => {}
+                    None => cell.values.push((e.config.seed, i, hv)),
                 }
             }
         }
@@ -325,6 +326,45 @@ pub fn cells(experiments: &[ExperimentData]) -> Vec<Cell> {
         cell.values.sort_by_key(|v| v.0);
     }
     out
+}
+
+/// The experiments of `complexity`, one per seed (its longest), by seed.
+pub fn runs_of(experiments: &[ExperimentData], complexity: f64) -> Vec<&ExperimentData> {
+    let mut by_seed: BTreeMap<u64, &ExperimentData> = BTreeMap::new();
+    for e in experiments
+        .iter()
+        .filter(|e| complexity_key(e.config.complexity) == complexity_key(complexity))
+    {
+        let slot = by_seed.entry(e.config.seed).or_insert(e);
+        if slot.kept.len() < e.kept.len() {
+            *slot = e;
+        }
+    }
+    by_seed.into_values().collect()
+}
+
+/// What makes experiments comparable in one report: their configuration without what a grid
+/// varies (id, description, complexity, seed, budgets) — e.g. the operators, the noise, the
+/// timeout. The report refuses a directory whose experiments differ in it.
+pub fn variant_of(config: &ExperimentConfig) -> serde_json::Value {
+    let mut v = serde_json::to_value(config).unwrap_or_default();
+    if let Some(o) = v.as_object_mut() {
+        for k in [
+            "id",
+            "description",
+            "complexity",
+            "seed",
+            "evaluations",
+            "budgets",
+        ] {
+            o.remove(k);
+        }
+        // The population follows the complexity unless set.
+        if o.get("population").is_some_and(|p| p.is_null()) {
+            o.remove("population");
+        }
+    }
+    v
 }
 
 /// Whether the grid is a paired design: every seed is shared by every complexity of the grid

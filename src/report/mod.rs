@@ -25,7 +25,10 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use analysis::{analyse, p_text, BudgetAnalysis};
-use data::{cells, experiment_dirs, is_paired, load_experiment, Cell, ExperimentData, Stats};
+use data::{
+    cells, experiment_dirs, is_paired, load_experiment, runs_of, variant_of, Cell, ExperimentData,
+    Stats,
+};
 use svg::{category, esc, ramp, Chart, Margins};
 
 use crate::evolution::PAPER_REFERENCE;
@@ -72,6 +75,19 @@ pub enum ReportError {
     /// Nothing to report.
     #[error("{0}: no experiment directory (with a config.json) there")]
     Empty(PathBuf),
+    /// Experiments that differ in more than complexity, seed and budget.
+    #[error(
+        "{first} and {other} differ in more than complexity, seed and budget ({fields}); report \
+         one grid (one set of options) at a time"
+    )]
+    MixedVariants {
+        /// An experiment of the first variant.
+        first: String,
+        /// One of another.
+        other: String,
+        /// The fields that differ.
+        fields: String,
+    },
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + '_ {
@@ -107,16 +123,8 @@ fn fig7(exps: &[ExperimentData], complexities: &[f64], largest: u64, range: (f64
     let mut curves = Vec::new();
     let mut y_max: f64 = 0.0;
     for &c in complexities {
-        let runs: Vec<&ExperimentData> = exps
-            .iter()
-            .filter(|e| (e.config.complexity - c).abs() < 1e-9)
-            .collect();
-        // Generation ends every run of the complexity reached (one seed once).
-        let mut seeds = BTreeSet::new();
-        let runs: Vec<&ExperimentData> = runs
-            .into_iter()
-            .filter(|e| seeds.insert(e.config.seed))
-            .collect();
+        // One experiment per seed (its longest), at the generation ends every one reached.
+        let runs = runs_of(exps, c);
         let at: Vec<u64> = runs
             .iter()
             .flat_map(|e| e.population_hv.iter().map(|p| p.0))
@@ -381,11 +389,9 @@ fn final_parameters(exps: &[ExperimentData], complexities: &[f64]) -> String {
     let rows: Vec<(f64, Vec<Phenotype>)> = complexities
         .iter()
         .map(|&c| {
-            let mut seeds = BTreeSet::new();
-            let members = exps
-                .iter()
-                .filter(|e| (e.config.complexity - c).abs() < 1e-9 && e.finished)
-                .filter(|e| seeds.insert(e.config.seed))
+            let members = runs_of(exps, c)
+                .into_iter()
+                .filter(|e| e.finished)
                 .flat_map(|e| e.final_phenotypes())
                 .collect();
             (c, members)
@@ -510,6 +516,26 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles, ReportError> 
         .iter()
         .map(|d| load_experiment(d))
         .collect::<Result<_, _>>()?;
+    if let Some(first) = exps.first() {
+        let want = variant_of(&first.config);
+        if let Some(other) = exps.iter().find(|e| variant_of(&e.config) != want) {
+            let mut a = first.config.clone();
+            let mut b = other.config.clone();
+            for c in [&mut a, &mut b] {
+                c.id.clear();
+                c.description.clear();
+                c.seed = 0;
+                c.complexity = 0.0;
+                c.evaluations = 0;
+                c.budgets.clear();
+            }
+            return Err(ReportError::MixedVariants {
+                first: name_of(first),
+                other: name_of(other),
+                fields: a.differences(&b).join("; "),
+            });
+        }
+    }
     std::fs::create_dir_all(out).map_err(io(out))?;
     let cells = cells(&exps);
     let paired = is_paired(&exps);

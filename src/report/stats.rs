@@ -8,9 +8,9 @@
 //! - [`friedman`]: `scipy.stats.friedmanchisquare` (a paired design, blocked by run);
 //! - [`mann_whitney_u`]: `scipy.stats.mannwhitneyu` (exact when a sample has at most 8 values
 //!   and there are no ties, else the normal approximation with tie and continuity corrections);
-//! - [`wilcoxon_signed_rank`]: `scipy.stats.wilcoxon` (zeros dropped; exact without ties or
-//!   zeros, an exact permutation test with them for up to 13 pairs, else the normal
-//!   approximation without continuity correction);
+//! - [`wilcoxon_signed_rank`]: `scipy.stats.wilcoxon` (zeros dropped; for up to 50 pairs exact
+//!   without ties or zeros and an exact permutation test with them for up to 13 pairs — zeros
+//!   counted —, else the normal approximation without continuity correction);
 //! - [`holm`]: Holm's step-down adjustment of p-values;
 //! - [`t_interval95`]: the mean's 95 % interval from Student's t.
 
@@ -216,7 +216,8 @@ pub fn wilcoxon_signed_rank(x: &[f64], y: &[f64]) -> Option<Test> {
         .sum();
     let total = (n * (n + 1)) as f64 / 2.0;
     let r_minus = total - r_plus;
-    let p = if ties.is_empty() && zeros == 0 {
+    let pairs = n + zeros;
+    let p = if pairs <= 50 && ties.is_empty() && zeros == 0 {
         // Exact: the number of sign assignments with each positive rank sum.
         let max = n * (n + 1) / 2;
         let mut counts = vec![0.0f64; max + 1];
@@ -231,7 +232,7 @@ pub fn wilcoxon_signed_rank(x: &[f64], y: &[f64]) -> Option<Test> {
         let upper: f64 = counts[k..].iter().sum::<f64>() / all;
         let lower: f64 = counts[..=k].iter().sum::<f64>() / all;
         2.0 * upper.min(lower)
-    } else if n <= 13 {
+    } else if pairs <= 13 {
         // Ties or zeros: every sign assignment of the ranks, as SciPy's permutation test.
         let observed = r_plus;
         let gamma = (1e-14 * observed).abs();

@@ -311,6 +311,25 @@ impl ExperimentConfig {
         Ok(cfg)
     }
 
+    /// `self` as an experiment written before the unique-genotype option would have stored it:
+    /// where the `config.json` at `path` lacks `unique_genotypes` (it ran without the rule), the
+    /// same settings with the rule off. So the command that created such an experiment still
+    /// resumes it, as it ran.
+    ///
+    /// # Errors
+    /// `path` unreadable or not JSON.
+    pub fn as_written_before_options(
+        &self,
+        path: &std::path::Path,
+    ) -> Result<Self, super::journal::JournalError> {
+        let raw: serde_json::Value = super::journal::read_json(path)?;
+        let mut old = self.clone();
+        if raw.get("unique_genotypes").is_none() {
+            old.unique_genotypes = false;
+        }
+        Ok(old)
+    }
+
     /// Every budget the run is read at: `budgets`, then `evaluations`.
     pub fn read_budgets(&self) -> Vec<u64> {
         let mut all = self.budgets.clone();

@@ -191,7 +191,7 @@ impl Supervisor {
             return Self::init(dir, config);
         }
         let existing: ExperimentConfig = read_json(&dir.config())?;
-        if existing != config {
+        if existing != config && existing != config.as_written_before_options(&dir.config())? {
             return Err(SupervisorError::ConfigMismatch {
                 dir: dir.path().to_path_buf(),
                 differences: existing.differences(&config),

@@ -1008,3 +1008,25 @@ fn budgets_read_along_a_run_are_the_shorter_runs_results() {
         .count();
     assert_eq!(recorded, 7, "generations 1-7 are asked after one ended");
 }
+
+#[test]
+fn an_experiment_written_before_unique_genotypes_resumes_with_the_same_command() {
+    // Its config.json has no `unique_genotypes` (it ran without the rule); today's command asks
+    // for the rule by default and still resumes it, as it ran. Any other difference is refused.
+    let tmp = tempfile::tempdir().unwrap();
+    let mut old = config("old", 16, 4);
+    old.unique_genotypes = false;
+    drop(Supervisor::create(tmp.path(), old).unwrap());
+    let path = tmp.path().join("old").join(journal::CONFIG_FILE);
+    let mut raw: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(&path).unwrap()).unwrap();
+    raw.as_object_mut().unwrap().remove("unique_genotypes");
+    fs::write(&path, serde_json::to_vec(&raw).unwrap()).unwrap();
+    let sup = Supervisor::open_or_create(tmp.path(), config("old", 16, 4)).unwrap();
+    assert!(!sup.config().unique_genotypes);
+    drop(sup);
+    assert!(matches!(
+        Supervisor::open_or_create(tmp.path(), config("old", 16, 5)),
+        Err(SupervisorError::ConfigMismatch { .. })
+    ));
+}
