@@ -19,8 +19,12 @@ use dyret_sim::Fault;
 use proptest::prelude::*;
 
 fn start() -> Daemon {
+    start_with(DaemonConfig::default())
+}
+
+fn start_with(config: DaemonConfig) -> Daemon {
     Daemon::start_sim(
-        DaemonConfig::default(),
+        config,
         Calibration::nominal(),
         SimSpeed::Max,
         Arc::new(AtomicBool::new(false)),
@@ -409,11 +413,56 @@ fn the_estop_takes_effect_within_one_tick() {
     d.shutdown();
 }
 
+#[test]
+fn walks_and_experiments_above_the_complexity_cap_are_refused() {
+    let d = start();
+    wait_state(&d, RobotState::Resting, Duration::from_secs(5));
+    assert_eq!(DaemonConfig::default().limits.max_complexity, 0.5);
+    let err = d
+        .service()
+        .handle(Request::Walk {
+            complexity: 0.6,
+            genotype: None,
+            duration_s: 1.0,
+        })
+        .unwrap_err();
+    assert!(
+        err.message.contains("limits.max_complexity"),
+        "{}",
+        err.message
+    );
+    let config = dyret::supervisor::ExperimentConfig::new("over-cap", 0.7, 64, 1);
+    let err = d
+        .service()
+        .handle(Request::ExperimentStart {
+            config: Box::new(config),
+        })
+        .unwrap_err();
+    assert!(
+        err.message.contains("limits.max_complexity"),
+        "{}",
+        err.message
+    );
+    // At the cap a walk runs.
+    d.service()
+        .handle(Request::Walk {
+            complexity: 0.5,
+            genotype: None,
+            duration_s: 1.0,
+        })
+        .expect("a walk at the cap");
+    wait_state(&d, RobotState::Walking, Duration::from_secs(2));
+    d.shutdown();
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 32, .. ProptestConfig::default() })]
     #[test]
     fn commanded_positions_stay_within_the_calibrated_limits(genes in prop::collection::vec(0.0f64..=1.0, 16)) {
-        let d = start();
+        // Full complexity, the widest ranges: the safety cap raised to allow it.
+        let mut config = DaemonConfig::default();
+        config.limits.max_complexity = 1.0;
+        let d = start_with(config);
         wait_state(&d, RobotState::Resting, Duration::from_secs(5));
         let cal = Calibration::nominal();
         d.service().handle(Request::Walk { complexity: 1.0, genotype: Some(genes), duration_s: 2.0 }).unwrap();

@@ -223,6 +223,9 @@ pub struct SafetyLimits {
     pub imu_stale_timeout_ms: u32,
     /// This many failed bus transactions in a row is a fault.
     pub max_consecutive_comm_failures: u32,
+    /// The highest gait complexity (0–1) the daemon walks or runs an experiment at; above
+    /// 0.5 the paper saw falls and damage on the robot.
+    pub max_complexity: f64,
 }
 
 /// A value per joint kind.
@@ -331,6 +334,7 @@ impl Default for DaemonConfig {
                 tilt_limit_deg: 30.0,
                 imu_stale_timeout_ms: 100,
                 max_consecutive_comm_failures: 5,
+                max_complexity: 0.5,
             },
             servo_settings: ServoSettings {
                 return_delay_us: 0,
@@ -648,6 +652,15 @@ impl DaemonConfig {
                 format!(
                     "must be below limits.input_voltage_max_v ({} V), found {}",
                     l.input_voltage_max_v, l.input_voltage_min_v
+                ),
+            );
+        }
+        if !(0.0..=1.0).contains(&l.max_complexity) {
+            p.add(
+                "limits.max_complexity",
+                format!(
+                    "expected 0–1 (a fraction, 0.5 = 50 %), found {}",
+                    l.max_complexity
                 ),
             );
         }

@@ -290,6 +290,11 @@ fn cross_field_checks() {
             "limits.tilt_limit_deg",
         ),
         (
+            "max_complexity = 0.5",
+            "max_complexity = 50.0",
+            "limits.max_complexity",
+        ),
+        (
             "status_return_level = 1",
             "status_return_level = 0",
             "servo_settings.status_return_level",

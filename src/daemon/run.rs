@@ -400,7 +400,8 @@ pub(super) fn parts(backend: &str, config: &DaemonConfig, signals: Signals) -> P
     let (tx, commands) = super::control_loop::command_channel();
     let service = Arc::new(
         DaemonService::new(tx, shared.clone(), events.clone())
-            .with_state_dir(config.paths.state_dir.clone()),
+            .with_state_dir(config.paths.state_dir.clone())
+            .with_max_complexity(config.limits.max_complexity),
     );
     Parts {
         shared,

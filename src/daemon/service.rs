@@ -73,6 +73,8 @@ pub struct DaemonService {
     shared: Arc<Shared>,
     events: tokio::sync::broadcast::Sender<Event>,
     experiments: Arc<Experiments>,
+    /// `[limits] max_complexity`: walks and experiments above it are refused.
+    max_complexity: f64,
 }
 
 impl DaemonService {
@@ -87,7 +89,30 @@ impl DaemonService {
             shared,
             events,
             experiments: Arc::default(),
+            max_complexity: 1.0,
         }
+    }
+
+    /// With the configuration's safety cap on complexity (`[limits] max_complexity`).
+    pub fn with_max_complexity(mut self, max_complexity: f64) -> Self {
+        self.max_complexity = max_complexity;
+        self
+    }
+
+    /// Refuses a complexity above the cap, naming the setting.
+    fn check_complexity(&self, what: &str, complexity: f64) -> Result<(), ApiError> {
+        if complexity > self.max_complexity {
+            return Err(ApiError::new(
+                ErrorKind::NotAllowed,
+                format!(
+                    "{what} complexity {complexity} is above this daemon's limits.max_complexity \
+                     ({}): the paper saw falls and damage above 0.5 on the robot; raise the limit \
+                     in its configuration to allow it",
+                    self.max_complexity
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// With experiments kept in `state_dir` (`dyret daemon --state-dir`, else
@@ -158,6 +183,7 @@ impl DaemonService {
         config
             .validate()
             .map_err(|e| bad(format!("experiment: {e}")))?;
+        self.check_complexity("experiment", config.complexity)?;
         let state_dir = self.state_dir()?.to_path_buf();
         let status = self
             .shared
@@ -399,6 +425,7 @@ impl Service for DaemonService {
                     )));
                 }
                 let c = Complexity::new(complexity).map_err(|e| bad(e.to_string()))?;
+                self.check_complexity("walk", complexity)?;
                 let genes = genotype.unwrap_or_else(|| vec![0.5; crate::gait::params::GAIT_GENES]);
                 let gait =
                     Gait::from_genes(&genes, c).map_err(|e| bad(format!("genotype: {e}")))?;
