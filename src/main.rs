@@ -45,6 +45,9 @@ enum Command {
     Grid(cli::grid::GridArgs),
     /// Write SVG plots, an HTML page and CSVs for an experiment or a grid directory.
     Report(cli::report::ReportArgs),
+    /// The gait complexity to use for an evaluation budget, from a grid's runs or the
+    /// project's own study.
+    Recommend(cli::recommend::RecommendArgs),
     /// List the experiments in a state directory.
     Experiments(cli::evolve::ExperimentsArgs),
     /// Show one experiment.
@@ -112,6 +115,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         #[cfg(feature = "sim")]
         Command::Grid(args) => cli::grid::run(&args),
         Command::Report(args) => cli::report::run(&args),
+        Command::Recommend(args) => cli::recommend::run(&args),
         Command::Experiments(args) => cli::evolve::run_list(&args),
         Command::Experiment(args) => cli::evolve::run_experiment(&args),
         Command::Status(args) => cli::control::run_status(&args),

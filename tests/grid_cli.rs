@@ -425,3 +425,55 @@ fn dry_run_prints_the_size_and_a_measured_cost_and_runs_nothing() {
     assert!(text.contains("core-hours in all"), "{text}");
     assert!(!out.exists(), "a dry run creates nothing");
 }
+
+#[test]
+fn recommend_reads_the_shipped_study_a_grid_and_a_runs_file() {
+    let run = |args: &[&str]| {
+        let out = Command::new(BIN)
+            .arg("recommend")
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    // The shipped study: at 64 evaluations no complexity is detectably better, so the simplest.
+    let r = run(&["--budget", "64", "--json"]);
+    assert_eq!(r["complexity"], 0.0);
+    assert!(r["reason"]
+        .as_str()
+        .unwrap()
+        .contains("no detectable difference"));
+    assert_eq!(r["complexities"].as_array().unwrap().len(), 11);
+    // A grid directory, and the runs.csv its report writes, give the same answer.
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("g");
+    grid(&out, "0,0.1", "16,32", 2, 2);
+    let from_grid = run(&["--budget", "40", "--json", "--grid", out.to_str().unwrap()]);
+    assert_eq!(from_grid["budget_read"], 32);
+    let report = tmp.path().join("report");
+    assert!(Command::new(BIN)
+        .arg("report")
+        .arg(&out)
+        .arg("--out")
+        .arg(&report)
+        .status()
+        .unwrap()
+        .success());
+    let runs = report.join("runs.csv");
+    let from_csv = run(&["--budget", "40", "--json", "--runs", runs.to_str().unwrap()]);
+    assert_eq!(from_grid["complexity"], from_csv["complexity"]);
+    assert_eq!(from_grid["complexities"], from_csv["complexities"]);
+    // Below every budget read: a clear error.
+    let out = Command::new(BIN)
+        .args(["recommend", "--budget", "8", "--grid"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no run was read at or below 8"));
+}

@@ -16,6 +16,7 @@ pub mod grid;
 pub mod grid_slurm;
 pub mod mocap;
 pub mod operators;
+pub mod recommend;
 pub mod report;
 pub mod scan;
 pub mod selftest;

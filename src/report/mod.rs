@@ -17,6 +17,7 @@
 
 pub mod analysis;
 pub mod data;
+pub mod recommend;
 pub mod stats;
 pub mod svg;
 
@@ -780,8 +781,10 @@ fn csvs(
             csv_field(&a.verdict_text())
         );
     }
+    let runs = recommend::runs_csv(&recommend::run_values(cells));
     vec![
         ("tests.csv", tests, "per budget: the omnibus test over the complexities and the verdict"),
+        ("runs.csv", runs, "per budget, complexity and run (seed): the population hypervolume — what `dyret recommend --runs` reads"),
         ("cells.csv", per_cell, "per budget and complexity: statistics of the population hypervolume, the probability of being best, the test against the best (raw and Holm-adjusted p)"),
         ("experiments.csv", per_exp, "per experiment: budgets read, final hypervolume and front size"),
         ("generations.csv", generations, "per experiment and generation end: the population's hypervolume"),
