@@ -72,15 +72,19 @@ proptest! {
         let ticks = ((0.5 + gait.period_s().min(2.0)) / 0.01).ceil() as usize + 1;
         for _ in 0..ticks {
             prop_assert!(sim.step());
-            match done.try_recv() {
-                Err(TryRecvError::Empty) => {}
-                Ok(Ok(end)) if end.fell => {}
+            let fell = match done.try_recv() {
+                Err(TryRecvError::Empty) => false,
+                // A fall ends the walk (torque off): its goals are checked, then nothing follows.
+                Ok(Ok(end)) if end.fell => true,
                 other => return Err(TestCaseError::fail(format!("{other:?}"))),
-            }
+            };
             let goals = written_goal_ticks(&sim);
             for (i, &g) in goals.iter().enumerate() {
                 let (lo, hi) = cal.limits_ticks(Joint::ALL[i]);
                 prop_assert!(i64::from(lo.0) <= g && g <= i64::from(hi.0), "joint {i}: {g} outside {lo:?}..{hi:?}");
+            }
+            if fell {
+                break;
             }
         }
     }
