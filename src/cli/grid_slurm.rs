@@ -24,7 +24,7 @@ use anyhow::{bail, Context as _};
 use dyret::supervisor::{show_experiment, ExperimentConfig, Status};
 use serde::{Deserialize, Serialize};
 
-use super::grid::{run_one, GridArgs};
+use super::grid_cell::run_one;
 
 /// The manifest's file name in the grid directory.
 pub const MANIFEST_FILE: &str = "grid.json";
@@ -286,9 +286,14 @@ pub fn cell_state(dir: &Path, cell: &ManifestCell, queue: Option<&[String]>) -> 
     }
 }
 
-/// `dyret grid --slurm`: writes the manifest and the batch script; with `--submit`, submits.
-pub fn write_and_submit(args: &GridArgs, configs: &[ExperimentConfig]) -> anyhow::Result<()> {
-    let dir = args.out()?;
+/// `dyret grid --slurm`: writes the manifest and the batch script into the grid directory
+/// `dir`; with `--submit`, submits.
+pub fn write_and_submit(
+    dir: &Path,
+    slurm: &SlurmArgs,
+    discard_samples: bool,
+    configs: &[ExperimentConfig],
+) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir.join("slurm").join("logs"))
         .with_context(|| format!("creating {}", dir.join("slurm").display()))?;
     // Absolute as given (not through symlinks, which a compute node may see elsewhere).
@@ -304,10 +309,10 @@ pub fn write_and_submit(args: &GridArgs, configs: &[ExperimentConfig]) -> anyhow
         );
     }
     for (flag, value) in [
-        ("--partition", &args.slurm.partition),
-        ("--time", &args.slurm.time),
-        ("--mem", &args.slurm.mem),
-        ("--account", &args.slurm.account),
+        ("--partition", &slurm.partition),
+        ("--time", &slurm.time),
+        ("--mem", &slurm.mem),
+        ("--account", &slurm.account),
     ] {
         if let Some(v) = value {
             if v.is_empty()
@@ -321,10 +326,10 @@ pub fn write_and_submit(args: &GridArgs, configs: &[ExperimentConfig]) -> anyhow
     }
     let mut manifest = Manifest::read(&dir)?;
     manifest.merge(configs)?;
-    manifest.discard_samples |= args.discard_samples;
+    manifest.discard_samples |= discard_samples;
     manifest.write(&dir)?;
     let queue = queued_jobs();
-    if queue.is_none() && args.slurm.submit {
+    if queue.is_none() && slurm.submit {
         bail!(
             "squeue did not answer, so which cells still run or wait cannot be told; nothing was \
              submitted (run `dyret grid status {}` once the controller answers)",
@@ -355,7 +360,7 @@ pub fn write_and_submit(args: &GridArgs, configs: &[ExperimentConfig]) -> anyhow
         );
         return Ok(());
     }
-    let s = &args.slurm;
+    let s = slurm;
     let exe = std::env::current_exe().context("finding this dyret binary")?;
     let mut script = String::from("#!/bin/bash\n");
     script.push_str("#SBATCH --job-name=dyret-grid\n");

@@ -13,6 +13,8 @@ pub mod gait;
 #[cfg(feature = "sim")]
 pub mod grid;
 #[cfg(feature = "sim")]
+pub mod grid_cell;
+#[cfg(feature = "sim")]
 pub mod grid_slurm;
 pub mod mocap;
 pub mod operators;
