@@ -298,24 +298,11 @@ fn parameters(exps: &[ExperimentData], runs: &[usize], title: &str) -> String {
         }
     }
     let longest = runs.iter().map(|&i| exps[i].kept.len()).max().unwrap_or(0);
-    let (cols, pw, ph) = (4usize, 250.0, 170.0);
-    let rows = names.len().div_ceil(cols).max(1);
-    let (w, h) = (cols as f64 * pw, rows as f64 * ph + 30.0);
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="sans-serif" font-size="11">"#
-    );
-    let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
-    let _ = writeln!(
-        s,
-        r#"<text x="{:.1}" y="20" text-anchor="middle" font-size="14" font-weight="bold">{}</text>"#,
-        w / 2.0,
-        esc(title)
-    );
+    let (pw, ph) = (250.0, 170.0);
+    let mut panels = Vec::with_capacity(names.len());
     const XB: usize = 32;
     const YB: usize = 20;
-    for (n, name) in names.iter().enumerate() {
+    for name in &names {
         let values: Vec<(usize, f64)> = runs
             .iter()
             .flat_map(|&i| {
@@ -370,11 +357,33 @@ fn parameters(exps: &[ExperimentData], runs: &[usize], title: &str) -> String {
                 );
             }
         }
-        let panel = chart.finish();
-        let (cx, cy) = ((n % cols) as f64 * pw, 30.0 + (n / cols) as f64 * ph);
+        panels.push(chart.finish());
+    }
+    panel_sheet(title, &panels, pw, ph)
+}
+
+/// Panels (each an `<svg>` of `pw` × `ph`) four to a row under a title, as one SVG.
+fn panel_sheet(title: &str, panels: &[String], pw: f64, ph: f64) -> String {
+    const COLS: usize = 4;
+    let rows = panels.len().div_ceil(COLS).max(1);
+    let (w, h) = (COLS as f64 * pw, rows as f64 * ph + 30.0);
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="sans-serif" font-size="11">"#
+    );
+    let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    let _ = writeln!(
+        s,
+        r#"<text x="{:.1}" y="20" text-anchor="middle" font-size="14" font-weight="bold">{}</text>"#,
+        w / 2.0,
+        esc(title)
+    );
+    for (n, panel) in panels.iter().enumerate() {
+        let (cx, cy) = ((n % COLS) as f64 * pw, 30.0 + (n / COLS) as f64 * ph);
         let _ = writeln!(s, r#"<g transform="translate({cx:.0},{cy:.0})">"#);
         // Nested <svg> elements keep each panel's coordinates.
-        s.push_str(&panel);
+        s.push_str(panel);
         s.push_str("</g>\n");
     }
     s.push_str("</svg>\n");
@@ -409,27 +418,15 @@ fn final_parameters(exps: &[ExperimentData], complexities: &[f64]) -> String {
         }
     }
     const BINS: usize = 20;
-    let (cols, pw, ph) = (4usize, 250.0, 190.0);
-    let panels = names.len().div_ceil(cols).max(1);
-    let (w, h) = (cols as f64 * pw, panels as f64 * ph + 30.0);
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="sans-serif" font-size="11">"#
-    );
-    let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
-    let _ = writeln!(
-        s,
-        r#"<text x="{:.1}" y="20" text-anchor="middle" font-size="14" font-weight="bold">Gait parameters of the final populations (rows: complexity %)</text>"#,
-        w / 2.0
-    );
+    let (pw, ph) = (250.0, 190.0);
+    let mut panels = Vec::with_capacity(names.len());
     // Rows at their complexity (in %), as tall as the closest two rows are apart.
     let spacing = complexities
         .windows(2)
         .map(|w| (w[1] - w[0]) * 100.0)
         .fold(10.0, f64::min)
         .max(1.0);
-    for (n, name) in names.iter().enumerate() {
+    for name in &names {
         let value = |m: &[(String, f64)]| m.iter().find(|(p, _)| p == name).map(|(_, v)| *v);
         let all: Vec<f64> = rows
             .iter()
@@ -482,14 +479,14 @@ fn final_parameters(exps: &[ExperimentData], complexities: &[f64]) -> String {
                 );
             }
         }
-        let panel = chart.finish();
-        let (cx, cy) = ((n % cols) as f64 * pw, 30.0 + (n / cols) as f64 * ph);
-        let _ = writeln!(s, r#"<g transform="translate({cx:.0},{cy:.0})">"#);
-        s.push_str(&panel);
-        s.push_str("</g>\n");
+        panels.push(chart.finish());
     }
-    s.push_str("</svg>\n");
-    s
+    panel_sheet(
+        "Gait parameters of the final populations (rows: complexity %)",
+        &panels,
+        pw,
+        ph,
+    )
 }
 
 fn csv_field(s: &str) -> String {
