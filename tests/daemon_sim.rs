@@ -443,6 +443,24 @@ fn walks_and_experiments_above_the_complexity_cap_are_refused() {
         "{}",
         err.message
     );
+    // A schedule that starts below the cap and widens above it is refused too.
+    let mut config = dyret::supervisor::ExperimentConfig::new("schedule-over-cap", 0.1, 128, 1);
+    let (start, steps) = dyret::supervisor::parse_schedule("0:0.1,64:0.6").unwrap();
+    config.complexity = start;
+    config.complexity_schedule = steps;
+    config.validate().expect("a valid schedule");
+    let err = d
+        .service()
+        .handle(Request::ExperimentStart {
+            config: Box::new(config),
+        })
+        .unwrap_err();
+    assert!(
+        err.message.contains("schedule reaches complexity 0.6")
+            && err.message.contains("limits.max_complexity"),
+        "{}",
+        err.message
+    );
     // At the cap a walk runs.
     d.service()
         .handle(Request::Walk {

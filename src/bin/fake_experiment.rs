@@ -30,6 +30,9 @@ struct FakeExperimentArgs {
     /// Engine seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// A complexity schedule (`EVALUATIONS:COMPLEXITY,…`), replacing `--complexity`.
+    #[arg(long)]
+    complexity_schedule: Option<String>,
     /// Wall-clock milliseconds each fake evaluation takes.
     #[arg(long, default_value_t = 0)]
     delay_ms: u64,
@@ -39,7 +42,12 @@ struct FakeExperimentArgs {
 /// finishes, exits with status 3 if it was aborted.
 fn main() -> anyhow::Result<()> {
     let args = FakeExperimentArgs::parse();
-    let config = ExperimentConfig::new(&args.id, args.complexity, args.evaluations, args.seed);
+    let mut config = ExperimentConfig::new(&args.id, args.complexity, args.evaluations, args.seed);
+    if let Some(text) = &args.complexity_schedule {
+        let (start, steps) = dyret::supervisor::parse_schedule(text)?;
+        config.complexity = start;
+        config.complexity_schedule = steps;
+    }
     let mut supervisor =
         Supervisor::open_or_create(&args.state_dir, config).context("opening the experiment")?;
     let mut robot = ZdtEvaluator {

@@ -32,8 +32,19 @@ use super::values::plural;
 #[derive(clap::Args, Debug)]
 pub struct EvolveArgs {
     /// Gait complexity: a fraction in [0, 1], i.e. 0–100 % (paper §3.2).
-    #[arg(long, value_parser = super::values::complexity)]
-    pub complexity: f64,
+    #[arg(
+        long,
+        value_parser = super::values::complexity,
+        required_unless_present = "complexity_schedule",
+        conflicts_with = "complexity_schedule"
+    )]
+    pub complexity: Option<f64>,
+    /// A complexity that grows during the run, `EVALUATIONS:COMPLEXITY,…` starting at 0 (e.g.
+    /// `0:0.1,512:0.3,2048:0.6`): at each switch every parameter's range widens to the new
+    /// complexity's (each gait is kept) and the population grows to its size. Complexities
+    /// never decrease; each switch point must end a generation.
+    #[arg(long, value_name = "SCHEDULE", value_parser = super::values::complexity_schedule)]
+    pub complexity_schedule: Option<super::values::ScheduleArg>,
     /// Evaluation budget (a multiple of the population).
     #[arg(long)]
     pub evaluations: u64,
@@ -144,11 +155,30 @@ enum ExperimentCommand {
     },
 }
 
+impl EvolveArgs {
+    /// The complexity the run starts at.
+    pub fn start_complexity(&self) -> f64 {
+        match &self.complexity_schedule {
+            Some(s) => s.start,
+            None => self.complexity.unwrap_or(0.0),
+        }
+    }
+
+    /// The complexity as the user gave it: `0.2`, or the schedule `0:0.1,512:0.3`.
+    pub fn complexity_text(&self) -> String {
+        match &self.complexity_schedule {
+            Some(s) => s.text(),
+            None => self.start_complexity().to_string(),
+        }
+    }
+}
+
 fn default_id(args: &EvolveArgs, prefix: &str) -> String {
-    let mut id = format!(
-        "{prefix}-c{}-e{}-s{}",
-        args.complexity, args.evaluations, args.seed
-    );
+    let complexity = match &args.complexity_schedule {
+        Some(s) => s.id_part(),
+        None => format!("c{}", args.start_complexity()),
+    };
+    let mut id = format!("{prefix}-{complexity}-e{}-s{}", args.evaluations, args.seed);
     if let Some(p) = args.population {
         id.push_str(&format!("-p{p}"));
     }
@@ -172,7 +202,11 @@ pub(super) fn build_config(
     description: &str,
 ) -> anyhow::Result<ExperimentConfig> {
     let id = args.id.clone().unwrap_or_else(|| default_id(args, prefix));
-    let mut config = ExperimentConfig::new(&id, args.complexity, args.evaluations, args.seed);
+    let mut config =
+        ExperimentConfig::new(&id, args.start_complexity(), args.evaluations, args.seed);
+    if let Some(s) = &args.complexity_schedule {
+        config.complexity_schedule = s.steps.clone();
+    }
     config.population = args.population;
     config.morphology = args.morphology;
     config.evaluation.timeout_s = args.timeout_s;
@@ -334,7 +368,11 @@ fn print_view(v: &ExperimentView) {
     );
     println!(
         "settings:    complexity {}, population {}, seed {}{}, position source {}",
-        c.complexity,
+        if c.complexity_schedule.is_empty() {
+            c.complexity.to_string()
+        } else {
+            dyret::supervisor::schedule::format_schedule(c.complexity, &c.complexity_schedule)
+        },
         c.population_size()
             .map_or_else(|e| format!("({e})"), |p| p.to_string()),
         c.seed,
@@ -546,7 +584,7 @@ pub(super) fn run_socket(args: &EvolveArgs) -> anyhow::Result<()> {
         "experiment {id} in {} (daemon at {}): complexity {}, {}/{} evaluations done",
         view.dir.display(),
         socket.display(),
-        args.complexity,
+        args.complexity_text(),
         view.evaluations,
         view.budget
     );

@@ -76,7 +76,7 @@ impl Progress {
 /// `dyret evolve --sim`: the experiment in this process on the simulated robot.
 pub(super) fn run_sim(args: &EvolveArgs) -> anyhow::Result<()> {
     let config = build_config(args, "sim", "dyret evolve --sim")?;
-    let mut sim = SimEvaluatorConfig::new(args.complexity, args.morphology);
+    let mut sim = SimEvaluatorConfig::new(args.start_complexity(), args.morphology);
     sim.world.noise = config.sim_noise;
     let id = config.id.clone();
     let population = config.population_size()? as u64;
@@ -89,7 +89,7 @@ pub(super) fn run_sim(args: &EvolveArgs) -> anyhow::Result<()> {
     eprintln!(
         "experiment {id} in {}: complexity {}, population {population}, {}/{} evaluations done",
         supervisor.dir().display(),
-        args.complexity,
+        args.complexity_text(),
         view.evaluations,
         view.budget
     );

@@ -24,6 +24,40 @@ pub fn complexity(s: &str) -> Result<f64, String> {
     ))
 }
 
+/// A complexity schedule from the command line, `EVALUATIONS:COMPLEXITY,…` (first pair at 0).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScheduleArg {
+    /// The complexity the run starts at.
+    pub start: f64,
+    /// The switches after it.
+    pub steps: Vec<dyret::supervisor::ScheduleStep>,
+}
+
+impl ScheduleArg {
+    /// For experiment ids: `c0.1_512-0.3_2048-0.6` (ids allow no `:` or `,`).
+    pub fn id_part(&self) -> String {
+        let mut s = format!("c{}", self.start);
+        for step in &self.steps {
+            s.push_str(&format!("_{}-{}", step.after_evaluations, step.complexity));
+        }
+        s
+    }
+
+    /// As written: `0:0.1,512:0.3,2048:0.6`.
+    pub fn text(&self) -> String {
+        dyret::supervisor::schedule::format_schedule(self.start, &self.steps)
+    }
+}
+
+/// Parses `--complexity-schedule`.
+///
+/// # Errors
+/// The schedule's [`dyret::supervisor::schedule::ScheduleError`], as text.
+pub fn complexity_schedule(s: &str) -> Result<ScheduleArg, String> {
+    let (start, steps) = dyret::supervisor::parse_schedule(s).map_err(|e| e.to_string())?;
+    Ok(ScheduleArg { start, steps })
+}
+
 /// `n thing` or `n things`.
 pub fn plural(n: u64, thing: &str) -> String {
     if n == 1 {

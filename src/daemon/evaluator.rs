@@ -382,6 +382,14 @@ impl<D: LoopDriver> Evaluator for LoopEvaluator<D> {
         self.key = Some(key);
     }
 
+    fn set_complexity(&mut self, complexity: Complexity) {
+        if complexity != self.settings.complexity {
+            self.settings.complexity = complexity;
+            // The cached gait read its genes at the old complexity.
+            self.gait = None;
+        }
+    }
+
     fn prepare(&mut self, genotype: &[f64], _spec: &EvalSpec) -> Result<(), EvalFault> {
         let gait = self.gait_of(genotype)?;
         let lengths_mm = self

@@ -105,7 +105,7 @@ impl DaemonService {
             return Err(ApiError::new(
                 ErrorKind::NotAllowed,
                 format!(
-                    "{what} complexity {complexity} is above this daemon's limits.max_complexity \
+                    "{what} {complexity}, above this daemon's limits.max_complexity \
                      ({}): the paper saw falls and damage above 0.5 on the robot; raise the limit \
                      in its configuration to allow it",
                     self.max_complexity
@@ -183,7 +183,13 @@ impl DaemonService {
         config
             .validate()
             .map_err(|e| bad(format!("experiment: {e}")))?;
-        self.check_complexity("experiment", config.complexity)?;
+        // A schedule is checked at the highest complexity it reaches.
+        let what = if config.complexity_schedule.is_empty() {
+            "experiment complexity"
+        } else {
+            "experiment's complexity schedule reaches complexity"
+        };
+        self.check_complexity(what, config.max_complexity())?;
         let state_dir = self.state_dir()?.to_path_buf();
         let status = self
             .shared
@@ -425,7 +431,7 @@ impl Service for DaemonService {
                     )));
                 }
                 let c = Complexity::new(complexity).map_err(|e| bad(e.to_string()))?;
-                self.check_complexity("walk", complexity)?;
+                self.check_complexity("walk complexity", complexity)?;
                 let genes = genotype.unwrap_or_else(|| vec![0.5; crate::gait::params::GAIT_GENES]);
                 let gait =
                     Gait::from_genes(&genes, c).map_err(|e| bad(format!("genotype: {e}")))?;

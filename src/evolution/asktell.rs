@@ -23,6 +23,7 @@ use super::crossover::{SbxConfig, SbxError};
 use super::mutation::{MutationConfig, MutationError};
 use super::selection::{select_parents, survivors};
 use super::sort::sort_fronts;
+use super::widening::{validate_schedule, Widening, WideningError};
 
 /// Re-mutations of a repeated child with the configured operator before single genes are forced.
 const FREE_REDRAWS: u32 = 16;
@@ -106,6 +107,9 @@ pub enum ConfigError {
     /// Unique genotypes need a mutation that can change a gene.
     #[error("unique genotypes need a mutation sigma above 0")]
     UniqueNeedsStep,
+    /// A widening schedule the engine cannot follow.
+    #[error("schedule: {0}")]
+    Schedule(#[from] WideningError),
 }
 
 /// A misuse of ask/tell/discard; the engine's state is unchanged by a call that returns one.
@@ -224,6 +228,20 @@ pub struct Nsga2 {
     /// engine to a restored snapshot, and [`Nsga2::remember`] rebuilds it from genotypes.
     #[serde(skip)]
     archive: GenotypeArchive,
+    /// The widenings still to come, in order (a complexity schedule; empty for a fixed one).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    schedule: Vec<Widening>,
+    /// Widenings applied so far.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    stage: usize,
+    /// The generation the last widening bred first: its parents are still the smaller
+    /// population of before the switch.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    widened_at: Option<u64>,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// The set of genotypes a run has bred, by a 64-bit fingerprint of their exact bits (two
@@ -289,7 +307,41 @@ impl Nsga2 {
             discarded: 0,
             redrawn: 0,
             archive,
+            schedule: Vec::new(),
+            stage: 0,
+            widened_at: None,
         })
+    }
+
+    /// A new run that widens its genes' ranges during the run: as [`Nsga2::new`], then each
+    /// [`Widening`] of `schedule` at the first generation end with at least its evaluations
+    /// (the parents re-expressed, keeping their phenotypes; the population grown by breeding).
+    ///
+    /// # Errors
+    /// As [`Nsga2::new`], or a schedule that narrows, shrinks or is out of order.
+    pub fn with_schedule(
+        config: Nsga2Config,
+        seed: u64,
+        schedule: Vec<Widening>,
+    ) -> Result<Self, ConfigError> {
+        let mut engine = Self::new(config, seed)?;
+        validate_schedule(
+            &schedule,
+            engine.config.genotype_len,
+            engine.config.population_size,
+        )?;
+        engine.schedule = schedule;
+        Ok(engine)
+    }
+
+    /// Widenings applied so far (0 before the first switch, and always without a schedule).
+    pub fn stage(&self) -> usize {
+        self.stage
+    }
+
+    /// The widenings still to come.
+    pub fn schedule(&self) -> &[Widening] {
+        &self.schedule
     }
 
     /// Takes over the genotype archive of `replayed` (the same run, replayed up to this state):
@@ -486,7 +538,32 @@ impl Nsga2 {
             keep.into_iter().filter_map(|i| merged[i].take()).collect()
         };
         self.generation += 1;
+        if self
+            .schedule
+            .first()
+            .is_some_and(|w| self.completed_evaluations >= w.after_evaluations)
+        {
+            self.widen();
+        }
         self.pending = self.breed();
+    }
+
+    /// Applies the next widening before breeding: every parent's genes re-expressed in the new
+    /// ranges (its phenotype kept), the population size raised. The re-expressed parents join
+    /// the archive, so an unmutated copy of one still counts as a repeat.
+    fn widen(&mut self) {
+        let widening = self.schedule.remove(0);
+        for parent in &mut self.parents {
+            widening.reexpress(&mut parent.genotype);
+        }
+        if self.config.unique_genotypes {
+            for parent in &self.parents {
+                self.archive.insert(&parent.genotype);
+            }
+        }
+        self.config.population_size = widening.population_size;
+        self.stage += 1;
+        self.widened_at = Some(self.generation);
     }
 
     /// λ = μ children: tournament winners, recombined in consecutive pairs if SBX is on, mutated.
@@ -572,7 +649,10 @@ impl Nsga2 {
         } else {
             cfg.population_size
         };
-        if self.parents.len() != expected_parents {
+        // Right after a widening the parents are the smaller population of before it.
+        let just_widened = self.widened_at == Some(self.generation)
+            && (2..=cfg.population_size).contains(&self.parents.len());
+        if self.parents.len() != expected_parents && !just_widened {
             return bad(format!(
                 "generation {} has {} parents, expected {expected_parents}",
                 self.generation,
@@ -604,6 +684,8 @@ impl Nsga2 {
                 }
             }
         }
+        validate_schedule(&self.schedule, cfg.genotype_len, cfg.population_size)
+            .map_err(|e| StateError::Inconsistent(e.to_string()))?;
         ids.sort_unstable();
         if ids.windows(2).any(|w| w[0] == w[1]) {
             return bad("an id is issued twice".into());
@@ -969,5 +1051,65 @@ mod tests {
         cfg.unique_genotypes = true;
         cfg.mutation.sigma = 0.0;
         assert_eq!(cfg.validate(), Err(ConfigError::UniqueNeedsStep));
+    }
+
+    #[test]
+    fn a_widening_re_expresses_the_parents_and_grows_the_population() {
+        let mut cfg = config();
+        cfg.unique_genotypes = true;
+        let widening = Widening {
+            after_evaluations: 24,
+            population_size: 20,
+            from: vec![(0.25, 0.5); 6],
+            to: vec![(0.0, 1.0); 6],
+        };
+        let mut plain = Nsga2::new(cfg.clone(), 9).unwrap();
+        let mut scheduled = Nsga2::with_schedule(cfg, 9, vec![widening.clone()]).unwrap();
+        for _ in 0..2 {
+            run_generation_in_order(&mut plain);
+            run_generation_in_order(&mut scheduled);
+        }
+        // Two generations of 12: the switch happened at the second one's end, before breeding.
+        assert_eq!((plain.stage(), scheduled.stage()), (0, 1));
+        assert!(scheduled.schedule().is_empty());
+        let mut expected = plain.population().to_vec();
+        for p in &mut expected {
+            widening.reexpress(&mut p.genotype);
+        }
+        assert_eq!(bits(scheduled.population()), bits(&expected));
+        for (old, new) in plain.population().iter().zip(scheduled.population()) {
+            for (g, h) in old.genotype.iter().zip(&new.genotype) {
+                let (v, w) = (0.25 + g * 0.25, h * 1.0);
+                assert!((v - w).abs() <= f64::EPSILON, "{v} became {w}");
+            }
+        }
+        assert_eq!(
+            scheduled.ask().len(),
+            20,
+            "the first wider generation has μ′ children"
+        );
+        // Its state (mid-switch: 12 parents, 20 pending) round-trips and checks.
+        let restored = Nsga2::from_json(&scheduled.to_json().unwrap()).unwrap();
+        let mut restored = restored;
+        restored.adopt_archive(&scheduled);
+        assert_eq!(restored, scheduled);
+        for c in scheduled.issued() {
+            scheduled.tell(c.id, &fitness(&c.genotype)).unwrap();
+        }
+        assert_eq!(scheduled.population().len(), 20, "survival keeps μ′");
+    }
+
+    #[test]
+    fn a_schedule_that_narrows_is_refused() {
+        let narrowing = Widening {
+            after_evaluations: 24,
+            population_size: 12,
+            from: vec![(0.0, 1.0); 6],
+            to: vec![(0.25, 0.5); 6],
+        };
+        assert!(matches!(
+            Nsga2::with_schedule(config(), 1, vec![narrowing]),
+            Err(ConfigError::Schedule(WideningError::Narrows { .. }))
+        ));
     }
 }

@@ -13,6 +13,7 @@
 //! - [`fitness`]: speed and stability from an evaluation's samples
 //! - [`hypervolume`]: exact two-objective hypervolume
 //! - [`asktell`]: the engine, [`Nsga2`]
+//! - [`widening`]: wider gene ranges during a run (complexity schedules), phenotypes kept
 //! - [`zdt`]: benchmark problems for validation
 
 pub mod asktell;
@@ -24,6 +25,7 @@ pub mod mutation;
 pub mod population;
 pub mod selection;
 pub mod sort;
+pub mod widening;
 pub mod zdt;
 
 pub use asktell::{
@@ -33,3 +35,4 @@ pub use fitness::{evaluate, Evaluation, FitnessConfig, FitnessError, GaitFitness
 pub use hypervolume::{hypervolume_2d_max, hypervolume_2d_min, PAPER_REFERENCE, ZDT_REFERENCE};
 pub use mutation::{Bounds, MutationConfig};
 pub use population::{population_for_complexity, population_rounded, PopulationRounding};
+pub use widening::{Widening, WideningError};

@@ -126,6 +126,17 @@ pub fn spec(index: usize) -> Option<&'static ParamSpec> {
         .or_else(|| MORPHOLOGY_PARAMS.get(index.wrapping_sub(GAIT_GENES)))
 }
 
+/// Every gene's range `(lo, hi)` at complexity `c`, in gene order (gait genes, then the two
+/// morphology genes when `morphology`): what a gene means at that complexity.
+pub fn ranges_at(c: f64, morphology: bool) -> Vec<(f64, f64)> {
+    let gait = GAIT_PARAMS.iter().map(|p| p.range_at(c));
+    let legs = MORPHOLOGY_PARAMS
+        .iter()
+        .filter(|_| morphology)
+        .map(|p| p.range_at(c));
+    gait.chain(legs).collect()
+}
+
 /// Controller complexity, a checked number in [0, 1].
 #[derive(Debug, Clone, Copy, PartialEq, PartialOrd)]
 pub struct Complexity(f64);

@@ -30,6 +30,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use super::sim_evaluator::{BringUpError, SimEvaluator, SimEvaluatorConfig};
+use crate::gait::params::Complexity;
 use crate::supervisor::{EvalFault, EvalSpec, EvaluationKey, EvaluationOutcome, Evaluator};
 
 /// An outcome computed ahead: a fault of `prepare`, or what `evaluate` returned.
@@ -293,6 +294,21 @@ impl Evaluator for ParallelSimEvaluator {
 
     fn set_key(&mut self, key: EvaluationKey) {
         self.key = Some(key);
+    }
+
+    fn set_complexity(&mut self, complexity: Complexity) {
+        // Robots brought up later take it from the configuration.
+        self.config.complexity = complexity.value();
+        for worker in &mut self.workers {
+            let robot = worker
+                .get_mut()
+                .unwrap_or_else(|poisoned| poisoned.into_inner());
+            if let Some(robot) = robot.as_mut() {
+                robot.set_complexity(complexity);
+            }
+        }
+        // Outcomes computed ahead were computed at the complexity they were asked at.
+        self.cache.clear();
     }
 
     fn prepare(&mut self, genotype: &[f64], spec: &EvalSpec) -> Result<(), EvalFault> {

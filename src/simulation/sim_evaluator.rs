@@ -220,6 +220,11 @@ impl Evaluator for SimEvaluator {
         self.evaluator.set_key(key);
     }
 
+    fn set_complexity(&mut self, complexity: Complexity) {
+        self.config.complexity = complexity.value();
+        self.evaluator.set_complexity(complexity);
+    }
+
     fn prepare(&mut self, genotype: &[f64], spec: &EvalSpec) -> Result<(), EvalFault> {
         self.evaluator.prepare(genotype, spec)
     }

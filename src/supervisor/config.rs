@@ -8,6 +8,10 @@ use crate::evolution::{
     Nsga2Config, PopulationRounding,
 };
 
+use super::schedule::{
+    check_switch_points, is_generation_end, stages, widenings, ScheduleError, ScheduleStage,
+    ScheduleStep,
+};
 use crate::gait::params::MORPHOLOGY_PARAMS;
 pub use crate::gait::params::{GAIT_GENES, MORPHOLOGY_GENES};
 
@@ -98,8 +102,13 @@ pub struct ExperimentConfig {
     /// Free text for the researcher (not used by the run).
     #[serde(default)]
     pub description: String,
-    /// Gait complexity in [0, 1] (paper §3.2).
+    /// Gait complexity in [0, 1] (paper §3.2); with a schedule, the complexity it starts at.
     pub complexity: f64,
+    /// Switches to higher complexities during the run (the command line's
+    /// `--complexity-schedule 0:c0,E1:c1,…` without its first pair, which is `complexity`);
+    /// empty for a fixed complexity.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub complexity_schedule: Vec<ScheduleStep>,
     /// Evaluation budget: kept evaluations (discarded and faulted ones do not count). A
     /// multiple of the population, so the run ends on a complete generation.
     pub evaluations: u64,
@@ -198,6 +207,9 @@ pub enum ConfigError {
     /// The engine refuses the population or mutation settings.
     #[error("engine: {0}")]
     Engine(#[from] EngineConfigError),
+    /// A complexity schedule that does not widen or cannot switch where it says.
+    #[error(transparent)]
+    Schedule(#[from] ScheduleError),
     /// A budget read along the run that the run cannot stop at.
     #[error(
         "budget {budget} read along the run must be a multiple of the population {population}, \
@@ -268,6 +280,7 @@ impl ExperimentConfig {
             id: id.into(),
             description: String::new(),
             complexity,
+            complexity_schedule: Vec::new(),
             evaluations,
             budgets: Vec::new(),
             population: None,
@@ -289,7 +302,8 @@ impl ExperimentConfig {
         GAIT_GENES + if self.morphology { MORPHOLOGY_GENES } else { 0 }
     }
 
-    /// The population size: as configured, else the paper's for the complexity.
+    /// The population size the run starts with: as configured, else the paper's for the
+    /// (starting) complexity.
     pub fn population_size(&self) -> Result<usize, ConfigError> {
         match self.population {
             Some(p) => Ok(p),
@@ -298,17 +312,72 @@ impl ExperimentConfig {
         }
     }
 
-    /// Generations the budget buys.
-    pub fn generations(&self) -> Result<u64, ConfigError> {
-        Ok(self.evaluations / self.population_size()? as u64)
+    /// The run's stages (one for a fixed complexity): where each begins, its complexity and
+    /// its population.
+    pub fn stages(&self) -> Result<Vec<ScheduleStage>, ConfigError> {
+        if !(0.0..=1.0).contains(&self.complexity) {
+            return Err(ConfigError::Complexity(self.complexity));
+        }
+        Ok(stages(
+            self.complexity,
+            &self.complexity_schedule,
+            self.population,
+            self.population_rounding,
+        )?)
     }
 
-    /// The engine configuration this experiment runs.
+    /// The complexity of stage `stage` (the engine's count of widenings applied); the last
+    /// one for a count beyond the schedule.
+    pub fn complexity_of_stage(&self, stage: usize) -> f64 {
+        match stage.checked_sub(1) {
+            None => self.complexity,
+            Some(i) => self
+                .complexity_schedule
+                .get(i)
+                .or(self.complexity_schedule.last())
+                .map_or(self.complexity, |s| s.complexity),
+        }
+    }
+
+    /// The highest complexity the run reaches (what a safety cap is checked against).
+    pub fn max_complexity(&self) -> f64 {
+        self.complexity_schedule
+            .iter()
+            .map(|s| s.complexity)
+            .fold(self.complexity, f64::max)
+    }
+
+    /// Generations the budget buys.
+    pub fn generations(&self) -> Result<u64, ConfigError> {
+        let stages = self.stages()?;
+        let mut generations = 0;
+        for (i, stage) in stages.iter().enumerate() {
+            let end = stages
+                .get(i + 1)
+                .map_or(self.evaluations, |next| next.since)
+                .min(self.evaluations);
+            generations += end.saturating_sub(stage.since) / stage.population as u64;
+        }
+        Ok(generations)
+    }
+
+    /// The engine configuration this experiment starts with.
     pub fn engine_config(&self) -> Result<Nsga2Config, ConfigError> {
         let mut cfg = Nsga2Config::new(self.population_size()?, self.genotype_len());
         cfg.mutation = self.mutation;
         cfg.unique_genotypes = self.unique_genotypes;
         Ok(cfg)
+    }
+
+    /// The engine this experiment starts with: its configuration, seed and the widenings of
+    /// its complexity schedule.
+    pub fn engine(&self) -> Result<crate::evolution::Nsga2, ConfigError> {
+        let schedule = widenings(&self.stages()?, self.morphology);
+        Ok(crate::evolution::Nsga2::with_schedule(
+            self.engine_config()?,
+            self.seed,
+            schedule,
+        )?)
     }
 
     /// `self` as an experiment written before the unique-genotype option would have stored it:
@@ -354,17 +423,23 @@ impl ExperimentConfig {
                 population,
             });
         }
-        if !self.evaluations.is_multiple_of(population as u64) {
+        let stages = self.stages()?;
+        check_switch_points(&stages, self.evaluations)?;
+        // Budgets must end generations of the stage they fall in.
+        let population_at =
+            |budget: u64| super::schedule::stage_ending_at(&stages, budget).population;
+        if !is_generation_end(&stages, self.evaluations) {
             return Err(ConfigError::BudgetNotMultiple {
                 budget: self.evaluations,
-                population,
+                population: population_at(self.evaluations),
             });
         }
         let mut previous = 0;
         for &budget in &self.budgets {
+            let population = population_at(budget);
             if budget <= previous
                 || budget >= self.evaluations
-                || !budget.is_multiple_of(population as u64)
+                || !is_generation_end(&stages, budget)
             {
                 return Err(ConfigError::Budget {
                     budget,

@@ -50,6 +50,8 @@ pub struct ZdtEvaluator {
     pub delay: Duration,
     /// The keys the supervisor set, in order (one before every preparation).
     pub keys: Vec<EvaluationKey>,
+    /// The complexities the supervisor set, in order (one per generation); ZDT1 ignores them.
+    pub complexities: Vec<f64>,
 }
 
 impl Default for ZdtEvaluator {
@@ -64,6 +66,7 @@ impl Default for ZdtEvaluator {
             maintenance: Vec::new(),
             delay: Duration::ZERO,
             keys: Vec::new(),
+            complexities: Vec::new(),
         }
     }
 }
@@ -93,6 +96,10 @@ impl ZdtEvaluator {
 impl Evaluator for ZdtEvaluator {
     fn set_key(&mut self, key: EvaluationKey) {
         self.keys.push(key);
+    }
+
+    fn set_complexity(&mut self, complexity: crate::gait::params::Complexity) {
+        self.complexities.push(complexity.value());
     }
 
     fn prepare(&mut self, _genotype: &[f64], _spec: &EvalSpec) -> Result<(), EvalFault> {

@@ -352,6 +352,20 @@ pub enum Entry {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         completed: Option<GenerationEnd>,
     },
+    /// A complexity schedule switched: from this generation on, every gene's range is that of
+    /// `complexity` and the population is `population` (the parents were re-expressed in the
+    /// new ranges, keeping their gaits). Written before the `generation_asked` of the first
+    /// generation bred after the switch; replay checks it against the engine.
+    ComplexityWidened {
+        /// Switches so far, this one included (1 for the first).
+        stage: usize,
+        /// Kept evaluations at the switch.
+        evaluations: u64,
+        /// The complexity from now on.
+        complexity: f64,
+        /// The population from now on.
+        population: usize,
+    },
     /// An attempt begins (the robot is about to walk).
     EvaluationStarted {
         /// The attempt number.
@@ -628,6 +642,11 @@ pub struct BudgetResult {
     pub hypervolume: f64,
     /// The population's non-dominated members.
     pub pareto_front: Vec<SummaryMember>,
+    /// With a complexity schedule: the complexity the front's genes are read at (a budget at
+    /// a switch point is read after the switch's re-expression). Absent for a fixed
+    /// complexity, whose genes are all read at the experiment's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub complexity: Option<f64>,
 }
 
 /// `summary.json`: the result of a finished experiment.

@@ -6,6 +6,7 @@
 //!   `summary.json`
 //! - [`lock`]: which process runs an experiment (refuses a second, tells interrupted ones)
 //! - [`run`]: the [`Evaluator`] and [`Operator`] traits and the [`Supervisor`]
+//! - [`schedule`]: complexity schedules, a run that widens its gait's ranges as it goes
 //! - [`fault`]: [`EvalFault`], why an attempt is invalid
 //! - `fake` (with the `test-fakes` feature, which the tests turn on): a deterministic fake robot
 //!   for tests and the `dyret-fake-experiment` test binary
@@ -25,6 +26,7 @@ pub mod lock;
 mod roles;
 pub mod run;
 pub mod sample;
+pub mod schedule;
 mod state;
 mod status;
 
@@ -40,6 +42,7 @@ pub use roles::{
     OperatorAction, Verdict,
 };
 pub use run::{ExperimentView, Observer, Supervisor};
+pub use schedule::{parse_schedule, ScheduleStep};
 pub use state::evaluation_order;
 pub use status::{RunEnd, Status, SupervisorError};
 

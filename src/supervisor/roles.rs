@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 use super::config::EvalSpec;
 use super::fault::EvalFault;
 use super::journal::{EvaluationRecord, SampleRecord};
+use crate::gait::params::Complexity;
 
 /// What the operator (or the retry policy) decides at a prompt.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -95,6 +96,11 @@ pub trait Evaluator {
     /// as before. An evaluator whose results depend on the genotype alone may compute them ahead
     /// (in parallel) here; the default does nothing.
     fn upcoming(&mut self, _upcoming: &[(Vec<f64>, EvaluationKey)], _spec: &EvalSpec) {}
+    /// The complexity the genotypes from now on are to be read at (the ranges their genes
+    /// select from): called before every generation's [`Evaluator::upcoming`], so a run whose
+    /// complexity schedule switches is evaluated at each stage's. Required, so that no
+    /// evaluator can keep reading genes at a stale complexity.
+    fn set_complexity(&mut self, complexity: Complexity);
     /// The key of the evaluation the next [`Evaluator::prepare`] and [`Evaluator::evaluate`]
     /// are for (called before every preparation). The simulator keys its randomness by it; the
     /// robot has no use for it.

@@ -18,6 +18,7 @@ use super::journal::{
     Stage, Summary, SummaryMember, Timings,
 };
 use crate::evolution::{evaluate as score, Candidate, Evaluation, GaitFitness, Nsga2, Sample};
+use crate::gait::params::Complexity;
 
 use super::roles::*;
 use super::state::*;
@@ -349,6 +350,14 @@ impl Supervisor {
                     .iter()
                     .map(|c| (c.genotype.clone(), self.state.key_of(c.id)))
                     .collect();
+                // The genes of this generation mean the ranges of its stage's complexity.
+                let complexity = self
+                    .state
+                    .config
+                    .complexity_of_stage(self.state.engine.stage());
+                evaluator.set_complexity(Complexity::new(complexity).map_err(|_| {
+                    SupervisorError::Config(super::config::ConfigError::Complexity(complexity))
+                })?);
                 evaluator.upcoming(&upcoming, &spec);
                 announced = Some(self.state.generation);
             }
@@ -535,6 +544,17 @@ impl Supervisor {
     }
 
     fn ask_generation(&mut self) -> Result<(), SupervisorError> {
+        // The generation that just ended may have switched the complexity; the journal says
+        // so first (once: after a crash here the replayed engine has switched, the line not).
+        let stage = self.state.engine.stage();
+        if stage > self.state.widenings_logged {
+            self.log(Entry::ComplexityWidened {
+                stage,
+                evaluations: self.state.engine.evaluations(),
+                complexity: self.state.config.complexity_of_stage(stage),
+                population: self.state.engine.config().population_size,
+            })?;
+        }
         let engine = serde_json::to_value(&self.state.engine).map_err(|e| JournalError::Json {
             path: self.dir.journal(),
             source: e,

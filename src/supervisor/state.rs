@@ -3,7 +3,7 @@
 
 use std::collections::VecDeque;
 
-use super::config::{leg_extension_mm, ConfigError, ExperimentConfig};
+use super::config::{leg_extension_mm, ExperimentConfig};
 use super::fault::EvalFault;
 use super::journal::{
     BudgetResult, Decider, Entry, EvaluationRecord, GenerationEnd, Stage, Summary, SummaryMember,
@@ -45,13 +45,14 @@ pub(super) struct RunState {
     pub(super) generation_ends: Vec<GenerationEnd>,
     /// The population at every budget of the configuration spent so far.
     pub(super) budgets: Vec<BudgetResult>,
+    /// Complexity switches the journal has recorded (`complexity_widened` lines).
+    pub(super) widenings_logged: usize,
 }
 
 impl RunState {
     pub(super) fn new(config: ExperimentConfig) -> Result<Self, SupervisorError> {
         config.validate()?;
-        let engine = Nsga2::new(config.engine_config()?, config.seed)
-            .map_err(|e| SupervisorError::Config(ConfigError::Engine(e)))?;
+        let engine = config.engine()?;
         Ok(Self {
             config,
             engine,
@@ -70,6 +71,7 @@ impl RunState {
             tries: std::collections::BTreeMap::new(),
             generation_ends: Vec::new(),
             budgets: Vec::new(),
+            widenings_logged: 0,
         })
     }
 
@@ -105,6 +107,8 @@ impl RunState {
                 generations: end.generations,
                 hypervolume,
                 pareto_front: self.pareto_members(),
+                complexity: (!self.config.complexity_schedule.is_empty())
+                    .then(|| self.config.complexity_of_stage(self.engine.stage())),
             });
         }
     }
@@ -215,6 +219,33 @@ impl RunState {
                 self.generation = *generation;
                 self.queue = queue;
                 self.faults_in_a_row = 0;
+            }
+            Entry::ComplexityWidened {
+                stage,
+                evaluations,
+                complexity,
+                population,
+            } => {
+                if !self.queue.is_empty() || self.pending.is_some() {
+                    return Err("a complexity switch in the middle of a generation".into());
+                }
+                let engine = (
+                    self.engine.stage(),
+                    self.engine.evaluations(),
+                    self.config.complexity_of_stage(*stage),
+                    self.engine.config().population_size,
+                );
+                if *stage != self.widenings_logged + 1
+                    || engine != (*stage, *evaluations, *complexity, *population)
+                {
+                    return Err(format!(
+                        "complexity switch {stage} at {evaluations} evaluations to {complexity} \
+                         (population {population}) is not the replayed engine's (switch {}, {} \
+                         evaluations, complexity {}, population {})",
+                        engine.0, engine.1, engine.2, engine.3
+                    ));
+                }
+                self.widenings_logged = *stage;
             }
             Entry::EvaluationStarted { attempt, id } => {
                 self.expect_front(*id)?;
