@@ -477,3 +477,85 @@ fn recommend_reads_the_shipped_study_a_grid_and_a_runs_file() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("no run was read at or below 8"));
 }
+
+#[test]
+fn a_complexity_schedule_is_an_arm_of_the_grid() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("arms");
+    let schedule = ["--complexity-schedule", "0:0,16:0.2"];
+    grid_with(&out, "0", "16,32", 1, 2, &schedule);
+    let fixed: serde_json::Value =
+        serde_json::from_slice(&fs::read(out.join("c0-r0-t1/config.json")).unwrap()).unwrap();
+    assert!(fixed.get("complexity_schedule").is_none());
+    let cell = out.join("c0_16-0.2-r0-t1");
+    let config: serde_json::Value =
+        serde_json::from_slice(&fs::read(cell.join("config.json")).unwrap()).unwrap();
+    assert_eq!(config["complexity"], 0.0);
+    assert_eq!(
+        config["complexity_schedule"],
+        serde_json::json!([{"after_evaluations": 16, "complexity": 0.2}])
+    );
+    assert_ne!(config["seed"], fixed["seed"], "arms do not share a seed");
+    let journal = fs::read_to_string(cell.join("journal.jsonl")).unwrap();
+    assert_eq!(
+        journal.matches("\"event\":\"complexity_widened\"").count(),
+        1
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&fs::read(cell.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["population"].as_array().unwrap().len(), 16);
+    // The report and the recommendation compare fixed complexities only, and say so.
+    let report_dir = tmp.path().join("report");
+    for args in [
+        vec![
+            "report".to_string(),
+            out.display().to_string(),
+            "--report-dir".into(),
+            report_dir.display().to_string(),
+        ],
+        vec![
+            "recommend".into(),
+            "--budget".into(),
+            "32".into(),
+            "--grid".into(),
+            out.display().to_string(),
+        ],
+    ] {
+        let o = Command::new(BIN).args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?}");
+        assert!(err.contains("complexity schedule"), "{args:?}: {err}");
+    }
+    // Its dry run counts the schedule's evaluations at each stage's complexity.
+    let dry = Command::new(BIN)
+        .args([
+            "grid",
+            "--complexity-schedule",
+            "0:0,64:0.2",
+            "--budgets",
+            "128",
+        ])
+        .args([
+            "--runs",
+            "2",
+            "--dry-run",
+            "--sample-evaluations",
+            "1",
+            "--out",
+        ])
+        .arg(tmp.path().join("never"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&dry.stdout);
+    assert!(
+        dry.status.success(),
+        "{}",
+        String::from_utf8_lossy(&dry.stderr)
+    );
+    assert!(text.contains("2 experiments (1 arms × 2 runs)"), "{text}");
+    assert!(
+        text.contains("0 %:") && text.contains("128 evaluations"),
+        "{text}"
+    );
+    assert!(text.contains("20 %:"), "{text}");
+}

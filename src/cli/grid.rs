@@ -31,8 +31,22 @@ pub struct GridArgs {
     #[command(subcommand)]
     pub command: Option<GridCommand>,
     /// Gait complexities, comma-separated, each a fraction in [0, 1] (0–100 %).
-    #[arg(long, value_delimiter = ',', required = true, value_parser = super::values::complexity)]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        required_unless_present = "schedules",
+        value_parser = super::values::complexity
+    )]
     pub complexities: Vec<f64>,
+    /// A complexity schedule run as a further arm of the grid, `EVALUATIONS:COMPLEXITY,…`
+    /// (as on `dyret evolve`; repeat the option for several). Its cells are named after it,
+    /// e.g. `c0.1_512-0.3-r0`.
+    #[arg(
+        long = "complexity-schedule",
+        value_name = "SCHEDULE",
+        value_parser = super::values::complexity_schedule
+    )]
+    pub schedules: Vec<super::values::ScheduleArg>,
     /// Evaluation budgets, comma-separated, read along each run: every (complexity, run) runs
     /// once to the largest and its population is recorded when each is spent (each a multiple
     /// of every complexity's population).
@@ -122,21 +136,67 @@ pub fn run_seed(base: u64, run: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// The seed of a cell's run: `run_seed(base, run)` in a paired design; otherwise mixed with the
-/// complexity too, so that no two cells share an initial population (and adding a complexity
-/// changes no other cell's seed).
-pub fn cell_seed(base: u64, complexity: f64, run: u64, paired: bool) -> u64 {
+/// The seed of a cell's run: `run_seed(base, run)` in a paired design; otherwise mixed with its
+/// arm's `salt` too (the complexity's bits, or a hash of the schedule), so that no two cells
+/// share an initial population (and adding an arm changes no other cell's seed).
+pub fn cell_seed(base: u64, salt: u64, run: u64, paired: bool) -> u64 {
     let seed = run_seed(base, run);
     if paired {
         seed
     } else {
-        run_seed(seed ^ complexity.to_bits(), u64::MAX)
+        run_seed(seed ^ salt, u64::MAX)
     }
 }
 
-/// The experiment id of a grid cell's run, e.g. `c0.2-r0`.
-pub fn cell_id(args: &GridArgs, complexity: f64, run: u64) -> String {
-    let mut id = format!("c{complexity}-r{run}");
+/// One arm of a grid: a fixed complexity or a complexity schedule.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Arm {
+    /// A complexity for the whole run.
+    Fixed(f64),
+    /// A complexity that widens during the run.
+    Schedule(super::values::ScheduleArg),
+}
+
+impl Arm {
+    /// The arms of `args`: its complexities, then its schedules.
+    pub fn all(args: &GridArgs) -> Vec<Arm> {
+        let fixed = args.complexities.iter().map(|&c| Arm::Fixed(c));
+        fixed
+            .chain(args.schedules.iter().cloned().map(Arm::Schedule))
+            .collect()
+    }
+
+    /// What mixes into an unpaired cell's seed: the complexity's bits, or (FNV-1a) the
+    /// schedule's text, so that no two arms share an initial population.
+    fn seed_salt(&self) -> u64 {
+        match self {
+            Arm::Fixed(c) => c.to_bits(),
+            Arm::Schedule(s) => s.text().bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+                (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+            }),
+        }
+    }
+
+    /// `c0.2` or `c0.1_512-0.3`: the start of its cells' ids.
+    fn id_part(&self) -> String {
+        match self {
+            Arm::Fixed(c) => format!("c{c}"),
+            Arm::Schedule(s) => s.id_part(),
+        }
+    }
+
+    /// `complexity 0.2` or `complexity schedule 0:0.1,512:0.3`.
+    fn describe(&self) -> String {
+        match self {
+            Arm::Fixed(c) => format!("complexity {c}"),
+            Arm::Schedule(s) => format!("complexity schedule {}", s.text()),
+        }
+    }
+}
+
+/// The experiment id of a run of an arm, e.g. `c0.2-r0` or `c0.1_512-0.3-r0`.
+fn cell_id(args: &GridArgs, arm: &Arm, run: u64) -> String {
+    let mut id = format!("{}-r{run}", arm.id_part());
     if args.paired {
         id.push_str("-paired");
     }
@@ -166,17 +226,25 @@ fn configs(args: &GridArgs) -> anyhow::Result<Vec<ExperimentConfig>> {
         bail!("--budgets needs at least one budget");
     };
     let mut out = Vec::new();
-    for &complexity in &args.complexities {
+    for arm in Arm::all(args) {
+        let what = arm.describe();
         for run in 0..runs {
-            let id = cell_id(args, complexity, run);
-            let seed = cell_seed(args.seed, complexity, run, args.paired);
-            let mut c = ExperimentConfig::new(&id, complexity, largest, seed);
+            let id = cell_id(args, &arm, run);
+            let seed = cell_seed(args.seed, arm.seed_salt(), run, args.paired);
+            let mut c = match &arm {
+                Arm::Fixed(complexity) => ExperimentConfig::new(&id, *complexity, largest, seed),
+                Arm::Schedule(s) => {
+                    let mut c = ExperimentConfig::new(&id, s.start, largest, seed);
+                    c.complexity_schedule = s.steps.clone();
+                    c
+                }
+            };
             c.budgets = along.to_vec();
             c.evaluation.timeout_s = args.timeout_s;
             c.sim_noise = !args.no_noise;
             args.operators.apply(&mut c);
             c.description = format!(
-                "dyret grid: complexity {complexity}, run {run} of base seed {}{}, read at budgets {}",
+                "dyret grid: {what}, run {run} of base seed {}{}, read at budgets {}",
                 args.seed,
                 if args.paired { " (paired)" } else { "" },
                 budgets
@@ -187,7 +255,7 @@ fn configs(args: &GridArgs) -> anyhow::Result<Vec<ExperimentConfig>> {
             );
             c.validate().with_context(|| {
                 format!(
-                    "complexity {complexity}, budgets {budgets:?} (population {})",
+                    "{what}, budgets {budgets:?} (population {})",
                     c.population_size()
                         .map(|p| p.to_string())
                         .unwrap_or_else(|_| "?".into())
@@ -199,7 +267,7 @@ fn configs(args: &GridArgs) -> anyhow::Result<Vec<ExperimentConfig>> {
     let mut ids: Vec<&str> = out.iter().map(|c| c.id.as_str()).collect();
     ids.sort_unstable();
     if ids.windows(2).any(|w| w[0] == w[1]) {
-        bail!("the same complexity is listed twice");
+        bail!("the same complexity or schedule is listed twice");
     }
     Ok(out)
 }
@@ -284,7 +352,7 @@ pub fn run(args: &GridArgs) -> anyhow::Result<()> {
     }
     // Costliest first (higher complexities walk longer before the 1 m or a fall), so the pool
     // ends with cheap experiments and little idle time.
-    jobs.sort_by(|a, b| b.complexity.total_cmp(&a.complexity));
+    jobs.sort_by(|a, b| b.max_complexity().total_cmp(&a.max_complexity()));
     let threads = if args.threads == 0 {
         available_threads()
     } else {
@@ -380,13 +448,11 @@ const SAMPLE_BYTES_PER_EVALUATION: f64 = 750_000.0;
 
 /// `--dry-run`: the grid's size, and its cost estimated from evaluations measured now.
 fn dry_run(args: &GridArgs, all: &[ExperimentConfig]) -> anyhow::Result<()> {
-    let mut complexities = args.complexities.clone();
-    complexities.sort_by(f64::total_cmp);
     let evaluations: u64 = all.iter().map(|c| c.evaluations).sum();
     println!(
-        "{} ({} complexities × {} runs) to {} evaluations each, read at budgets {}: {evaluations} evaluations",
+        "{} ({} arms × {} runs) to {} evaluations each, read at budgets {}: {evaluations} evaluations",
         plural(all.len() as u64, "experiment"),
-        complexities.len(),
+        Arm::all(args).len(),
         args.runs()?,
         all.first().map(|c| c.evaluations).unwrap_or(0),
         {
@@ -399,12 +465,26 @@ fn dry_run(args: &GridArgs, all: &[ExperimentConfig]) -> anyhow::Result<()> {
         noise: !args.no_noise,
         ..Default::default()
     };
+    // Every complexity a cell spends evaluations at, with how many.
+    let mut at: Vec<(f64, u64)> = Vec::new();
+    for config in all {
+        let stages = config.stages()?;
+        for (i, stage) in stages.iter().enumerate() {
+            let end = stages.get(i + 1).map_or(config.evaluations, |s| s.since);
+            let n = end.saturating_sub(stage.since);
+            match at.iter_mut().find(|(c, _)| *c == stage.complexity) {
+                Some((_, total)) => *total += n,
+                None => at.push((stage.complexity, n)),
+            }
+        }
+    }
+    at.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut core_seconds = 0.0;
     println!(
         "measuring {} random genotypes per complexity on this machine (one thread's CPU time):",
         args.sample_evaluations
     );
-    for &c in &complexities {
+    for &(c, evals) in &at {
         let spec = dyret::supervisor::EvalSpec {
             timeout_s: args.timeout_s,
             ..Default::default()
@@ -417,8 +497,6 @@ fn dry_run(args: &GridArgs, all: &[ExperimentConfig]) -> anyhow::Result<()> {
             args.seed,
         )
         .with_context(|| format!("measuring complexity {c}"))?;
-        let cells = all.iter().filter(|x| x.complexity == c);
-        let evals: u64 = cells.map(|x| x.evaluations).sum();
         core_seconds += evals as f64 / rate;
         println!(
             "  {:>3.0} %: {:.3} s per evaluation, {evals} evaluations, {:.1} core-hours",

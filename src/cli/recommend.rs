@@ -36,6 +36,15 @@ pub fn run(args: &RecommendArgs) -> anyhow::Result<()> {
             .map(|d| dyret::report::data::load_experiment(d))
             .collect::<Result<Vec<_>, _>>()
             .with_context(|| format!("reading the grid in {}", dir.display()))?;
+        if let Some(e) = exps
+            .iter()
+            .find(|e| !e.config.complexity_schedule.is_empty())
+        {
+            anyhow::bail!(
+                "{} has a complexity schedule; recommendations compare fixed complexities only",
+                e.dir.display()
+            );
+        }
         (runs_of_experiments(&exps), dir.display().to_string())
     } else if let Some(file) = &args.runs {
         let text =

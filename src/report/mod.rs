@@ -89,6 +89,13 @@ pub enum ReportError {
         /// The fields that differ.
         fields: String,
     },
+    /// An experiment with a complexity schedule: its figures and tests would be drawn at its
+    /// starting complexity, mixed with the fixed ones.
+    #[error(
+        "{0} has a complexity schedule; the report compares fixed complexities only (read its \
+         summary.json, or `dyret experiment show`)"
+    )]
+    Scheduled(String),
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + '_ {
@@ -514,6 +521,12 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles, ReportError> 
         .iter()
         .map(|d| load_experiment(d))
         .collect::<Result<_, _>>()?;
+    if let Some(e) = exps
+        .iter()
+        .find(|e| !e.config.complexity_schedule.is_empty())
+    {
+        return Err(ReportError::Scheduled(name_of(e)));
+    }
     if let Some(first) = exps.first() {
         let want = variant_of(&first.config);
         if let Some(other) = exps.iter().find(|e| variant_of(&e.config) != want) {
