@@ -461,6 +461,16 @@ fn walks_and_experiments_above_the_complexity_cap_are_refused() {
         "{}",
         err.message
     );
+    // Terrain is the simulated world's, and this daemon's floor is flat.
+    let mut config = dyret::supervisor::ExperimentConfig::new("rough", 0.2, 64, 1);
+    config.terrain = "rough:20".parse().unwrap();
+    let err = d
+        .service()
+        .handle(Request::ExperimentStart {
+            config: Box::new(config),
+        })
+        .unwrap_err();
+    assert!(err.message.contains("terrain rough:20"), "{}", err.message);
     // At the cap a walk runs.
     d.service()
         .handle(Request::Walk {

@@ -95,9 +95,20 @@ pub struct EvolveArgs {
     /// simulator); the experiment id ends in `-nonoise`.
     #[arg(long)]
     pub no_noise: bool,
+    /// The ground of the simulated robot: `flat`, `rough:H_MM` (a seeded height field with
+    /// node heights up to H mm) or `slope:DEG` (uphill forward). With --sim; recorded in
+    /// config.json, and in the id when not flat.
+    #[arg(long, default_value = "flat", value_parser = terrain)]
+    pub terrain: dyret::supervisor::Terrain,
     /// The evolutionary operators.
     #[command(flatten)]
     pub operators: super::operators::OperatorArgs,
+}
+
+/// Parses `--terrain`.
+pub(super) fn terrain(s: &str) -> Result<dyret::supervisor::Terrain, String> {
+    s.parse()
+        .map_err(|e: dyret::supervisor::terrain::TerrainError| e.to_string())
 }
 
 /// `--position-source`.
@@ -191,6 +202,7 @@ fn default_id(args: &EvolveArgs, prefix: &str) -> String {
     if args.no_noise {
         id.push_str("-nonoise");
     }
+    id.push_str(&args.terrain.id_suffix());
     id.push_str(&args.operators.id_suffix());
     id
 }
@@ -211,6 +223,7 @@ pub(super) fn build_config(
     config.morphology = args.morphology;
     config.evaluation.timeout_s = args.timeout_s;
     config.sim_noise = !args.no_noise;
+    config.terrain = args.terrain;
     args.operators.apply(&mut config);
     config.description = description.into();
     config.validate().context("the experiment's settings")?;

@@ -76,8 +76,7 @@ impl Progress {
 /// `dyret evolve --sim`: the experiment in this process on the simulated robot.
 pub(super) fn run_sim(args: &EvolveArgs) -> anyhow::Result<()> {
     let config = build_config(args, "sim", "dyret evolve --sim")?;
-    let mut sim = SimEvaluatorConfig::new(args.start_complexity(), args.morphology);
-    sim.world.noise = config.sim_noise;
+    let sim = SimEvaluatorConfig::of(&config);
     let id = config.id.clone();
     let population = config.population_size()? as u64;
     std::fs::create_dir_all(&args.out)

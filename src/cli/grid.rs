@@ -97,6 +97,10 @@ pub struct GridArgs {
     /// With --dry-run: evaluations measured per complexity for the estimate.
     #[arg(long, default_value_t = 6, requires = "dry_run")]
     pub sample_evaluations: usize,
+    /// The ground of every cell's simulated robot (`flat`, `rough:H_MM`, `slope:DEG`); the
+    /// cells' ids end in `-rough20` etc. when not flat. One terrain per grid directory.
+    #[arg(long, default_value = "flat", value_parser = super::evolve::terrain)]
+    pub terrain: dyret::supervisor::Terrain,
     /// The evolutionary operators.
     #[command(flatten)]
     pub operators: super::operators::OperatorArgs,
@@ -206,6 +210,7 @@ fn cell_id(args: &GridArgs, arm: &Arm, run: u64) -> String {
     if args.no_noise {
         id.push_str("-nonoise");
     }
+    id.push_str(&args.terrain.id_suffix());
     id.push_str(&args.operators.id_suffix());
     id
 }
@@ -242,6 +247,7 @@ fn configs(args: &GridArgs) -> anyhow::Result<Vec<ExperimentConfig>> {
             c.budgets = along.to_vec();
             c.evaluation.timeout_s = args.timeout_s;
             c.sim_noise = !args.no_noise;
+            c.terrain = args.terrain;
             args.operators.apply(&mut c);
             c.description = format!(
                 "dyret grid: {what}, run {run} of base seed {}{}, read at budgets {}",
@@ -463,6 +469,7 @@ fn dry_run(args: &GridArgs, all: &[ExperimentConfig]) -> anyhow::Result<()> {
     );
     let world = dyret_sim::world::WorldConfig {
         noise: !args.no_noise,
+        terrain: dyret::simulation::sim_evaluator::world_terrain(args.terrain),
         ..Default::default()
     };
     // Every complexity a cell spends evaluations at, with how many.

@@ -62,15 +62,12 @@ pub fn run_one(
     bar: &ProgressBar,
 ) -> anyhow::Result<Done> {
     let id = config.id.clone();
-    let complexity = config.complexity;
-    let noise = config.sim_noise;
+    let sim = SimEvaluatorConfig::of(&config);
     let started = Instant::now();
     let mut supervisor = Supervisor::open_or_create(out, config)
         .with_context(|| format!("opening experiment {id} in {}", out.display()))?;
     supervisor.set_durability(Durability::ProcessCrash);
     let before = supervisor.view().evaluations;
-    let mut sim = SimEvaluatorConfig::new(complexity, false);
-    sim.world.noise = noise;
     let mut robot =
         ParallelSimEvaluator::new(sim, threads).context("bringing up the simulated robot")?;
     let mut operator = Counting {

@@ -42,7 +42,9 @@ use crate::daemon::sim_platform::{
 use crate::daemon::startup::StartupError;
 use crate::gait::{Complexity, Gait, GaitError};
 use crate::robot::Calibration;
-use crate::supervisor::{EvalFault, EvalSpec, EvaluationOutcome, Evaluator};
+use crate::supervisor::{
+    EvalFault, EvalSpec, EvaluationOutcome, Evaluator, ExperimentConfig, Terrain,
+};
 
 /// How the simulated evaluations run.
 #[derive(Debug, Clone)]
@@ -67,6 +69,29 @@ impl SimEvaluatorConfig {
             world: WorldConfig::default(),
             robot: DaemonConfig::default(),
         }
+    }
+
+    /// The simulated robot of an experiment: its (starting) complexity, morphology, noise
+    /// switch and ground; the rest as [`Self::new`].
+    pub fn of(config: &ExperimentConfig) -> Self {
+        let mut sim = Self::new(config.complexity, config.morphology);
+        sim.world.noise = config.sim_noise;
+        sim.world.terrain = world_terrain(config.terrain);
+        sim
+    }
+}
+
+/// The physics world's ground for an experiment's terrain.
+pub fn world_terrain(terrain: Terrain) -> dyret_sim::world::Terrain {
+    use dyret_sim::world::Terrain as World;
+    match terrain {
+        Terrain::Flat => World::Flat,
+        Terrain::Rough { height_mm } => World::Rough {
+            height_m: height_mm / 1000.0,
+        },
+        Terrain::Slope { degrees } => World::Slope {
+            angle_rad: degrees.to_radians(),
+        },
     }
 }
 

@@ -12,6 +12,7 @@ use super::schedule::{
     check_switch_points, is_generation_end, stages, widenings, ScheduleError, ScheduleStage,
     ScheduleStep,
 };
+use super::terrain::{Terrain, TerrainError};
 use crate::gait::params::MORPHOLOGY_PARAMS;
 pub use crate::gait::params::{GAIT_GENES, MORPHOLOGY_GENES};
 
@@ -155,6 +156,10 @@ pub struct ExperimentConfig {
     /// option lacks the field and reads as off, as it ran.
     #[serde(default)]
     pub unique_genotypes: bool,
+    /// On the simulated robot: the ground it walks on (absent: flat, as every experiment
+    /// before terrains). Refused on the robot, whose ground is the lab's.
+    #[serde(default, skip_serializing_if = "Terrain::is_flat")]
+    pub terrain: Terrain,
 }
 
 /// The longest evaluation an experiment may ask for, s (the paper's is 10 s).
@@ -210,6 +215,9 @@ pub enum ConfigError {
     /// A complexity schedule that does not widen or cannot switch where it says.
     #[error(transparent)]
     Schedule(#[from] ScheduleError),
+    /// A terrain the simulator cannot build.
+    #[error(transparent)]
+    Terrain(#[from] TerrainError),
     /// A budget read along the run that the run cannot stop at.
     #[error(
         "budget {budget} read along the run must be a multiple of the population {population}, \
@@ -294,6 +302,7 @@ impl ExperimentConfig {
             mutation: MutationConfig::default(),
             sim_noise: true,
             unique_genotypes: true,
+            terrain: Terrain::Flat,
         }
     }
 
@@ -465,6 +474,7 @@ impl ExperimentConfig {
                 timeout_s,
             });
         }
+        self.terrain.validate()?;
         if !(self.fitness.alpha.is_finite() && self.fitness.alpha >= 0.0)
             || self.fitness.min_samples < 2
         {

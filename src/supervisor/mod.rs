@@ -7,6 +7,7 @@
 //! - [`lock`]: which process runs an experiment (refuses a second, tells interrupted ones)
 //! - [`run`]: the [`Evaluator`] and [`Operator`] traits and the [`Supervisor`]
 //! - [`schedule`]: complexity schedules, a run that widens its gait's ranges as it goes
+//! - [`terrain`]: the ground of the simulated robot (flat, rough, a slope)
 //! - [`fault`]: [`EvalFault`], why an attempt is invalid
 //! - `fake` (with the `test-fakes` feature, which the tests turn on): a deterministic fake robot
 //!   for tests and the `dyret-fake-experiment` test binary
@@ -29,6 +30,7 @@ pub mod sample;
 pub mod schedule;
 mod state;
 mod status;
+pub mod terrain;
 
 pub use config::{EvalSpec, ExperimentConfig, FallPolicy, PositionSource, RetryPolicy};
 pub use fault::EvalFault;
@@ -45,6 +47,7 @@ pub use run::{ExperimentView, Observer, Supervisor};
 pub use schedule::{parse_schedule, ScheduleStep};
 pub use state::evaluation_order;
 pub use status::{RunEnd, Status, SupervisorError};
+pub use terrain::Terrain;
 
 #[cfg(test)]
 mod tests;

@@ -32,7 +32,8 @@
 //!   properties and (per mm) the link capsules are moved. At [`ACTUATOR_SPEED_MM_S`] the change
 //!   is quasi-static.
 //! - **Contacts.** Foot spheres (μ = `contact.foot_friction`, 1.5 as the model's foot sphere),
-//!   link capsules and the trunk box (μ = `contact.link_friction`) against a ground half-space;
+//!   link capsules and the trunk box (μ = `contact.link_friction`) against the ground: a
+//!   half-space, or the rough height field or slope of [`WorldConfig::terrain`] ([`terrain`]);
 //!   friction combines by multiplication with the ground's 1.0, so the robot's value is the
 //!   contact's. No self-collision (the model has `self_collide`, but DyRET's gaits never cross
 //!   legs and it costs solver time). No CCD. Joint limits off by default
@@ -57,6 +58,7 @@
 pub mod description;
 mod rig;
 pub(crate) mod servo;
+pub mod terrain;
 
 use std::time::Duration;
 
@@ -75,6 +77,7 @@ use servo::Servo;
 
 pub use description::DescriptionError;
 use rig::{JointRef, Rig};
+pub use terrain::{Ground, Terrain};
 
 /// A 3-vector as the world's public types carry it.
 type V3 = [f64; 3];
@@ -176,6 +179,10 @@ pub struct WorldConfig {
     /// on), drawn from the evaluation's key at its canonical reset, as one robot's servos and
     /// parts differ from their datasheets and from each other.
     pub spread: ParameterSpread,
+    /// The ground ([`Terrain`]; default flat). Rough ground is a new height field for every
+    /// evaluation with [`Self::noise`] on (seeded from its key, as the other randomisation);
+    /// with noise off, the one field of [`Self::seed`].
+    pub terrain: Terrain,
 }
 
 /// Relative spreads of the simulated robot's physical parameters: each factor is drawn
@@ -232,6 +239,7 @@ impl Default for WorldConfig {
             foot_friction_range: Some([0.7, 1.5]),
             carry_temperatures: false,
             spread: ParameterSpread::default(),
+            terrain: Terrain::Flat,
         }
     }
 }
@@ -244,6 +252,12 @@ pub enum WorldError {
     BadStep {
         /// The rejected step.
         dt_s: f64,
+    },
+    /// Rough ground higher than 0.1 m (or not positive), or a slope steeper than 45°.
+    #[error("terrain {terrain:?}: expected rough ground of 0–0.1 m or a slope within ±45°")]
+    BadTerrain {
+        /// The rejected terrain.
+        terrain: Terrain,
     },
     /// A parameter spread outside 0–50 %.
     #[error("parameter spread {spread}: expected 0 to less than 0.5")]
@@ -373,7 +387,16 @@ impl PhysicsPlant {
             tilt_rad: [0.0; 2],
         };
         let ext = Self::ext_of(&actuators);
-        let rig = Rig::build(&desc, &config, &pose, ext);
+        if !config.terrain.is_valid() {
+            return Err(WorldError::BadTerrain {
+                terrain: config.terrain,
+            });
+        }
+        let ground = Ground {
+            terrain: config.terrain,
+            seed,
+        };
+        let rig = Rig::build(&desc, &config, &ground, &pose, ext);
         let step_ns = (config.dt_s * 1e9).round() as u64;
         let mut plant = Self {
             base_desc: desc.clone(),
@@ -449,9 +472,11 @@ impl PhysicsPlant {
             let [lo, hi] = self.desc.leg.joints[i % 3].limits_rad;
             *q = q.clamp(lo, hi);
         }
+        let ground = self.ground();
         self.rig = Rig::build(
             &self.desc,
             &self.config,
+            &ground,
             &pose,
             Self::ext_of(&self.actuators),
         );
@@ -468,6 +493,19 @@ impl PhysicsPlant {
         self.prev_sensor_vel = None;
         self.read_joints();
         self.update_sensors(self.config.dt_s);
+    }
+
+    /// The ground of the current evaluation: the configured terrain, its height field seeded
+    /// from the evaluation's key with noise on, from the configuration's seed with it off.
+    pub fn ground(&self) -> Ground {
+        Ground {
+            terrain: self.config.terrain,
+            seed: if self.config.noise {
+                self.jitter_seed
+            } else {
+                self.config.seed
+            },
+        }
     }
 
     /// The canonical start of an evaluation: [`Self::reset_to`] `pose`, and every servo back
@@ -732,8 +770,9 @@ impl PhysicsPlant {
             orientation: [q.w, q.x, q.y, q.z].map(f64::from),
         };
         let gt = self.ground_truth();
+        let [x, y, z] = gt.position_m;
         if gt.tilt_rad > self.config.fall.max_tilt_rad
-            || gt.position_m[2] < self.config.fall.min_height_m
+            || z - self.ground().height_at(x, y) < self.config.fall.min_height_m
         {
             self.fallen = true;
         }

@@ -113,6 +113,7 @@ impl Rig {
     pub(super) fn build(
         desc: &RobotDescription,
         config: &WorldConfig,
+        ground: &Ground,
         pose: &StartPose,
         ext_mm: [[f64; 2]; 4],
     ) -> Rig {
@@ -131,19 +132,22 @@ impl Rig {
         // still 5 steps of a 1 m/s approach at 2 ms.
         ip.normalized_prediction_distance = 0.01;
 
-        let ground = world.insert_body(RigidBodyBuilder::fixed());
-        world.insert_collider(
-            ColliderBuilder::new(SharedShape::halfspace(Vector::Z))
-                .collision_groups(InteractionGroups::new(
-                    Group::GROUP_2,
-                    Group::ALL,
-                    InteractionTestMode::And,
-                ))
-                .friction(1.0)
-                .friction_combine_rule(CoefficientCombineRule::Multiply)
-                .restitution(desc.contact.restitution as Real),
-            Some(ground),
-        );
+        let floor = world.insert_body(RigidBodyBuilder::fixed());
+        for (shape, position) in ground.shapes() {
+            world.insert_collider(
+                ColliderBuilder::new(shape)
+                    .position(position)
+                    .collision_groups(InteractionGroups::new(
+                        Group::GROUP_2,
+                        Group::ALL,
+                        InteractionTestMode::And,
+                    ))
+                    .friction(1.0)
+                    .friction_combine_rule(CoefficientCombineRule::Multiply)
+                    .restitution(desc.contact.restitution as Real),
+                Some(floor),
+            );
+        }
 
         let trunk_builder = if config.on_stand_clearance_m.is_some() {
             RigidBodyBuilder::fixed()
@@ -309,7 +313,7 @@ impl Rig {
             applied_ext_mm: ext_mm,
             shaped_ext_mm: ext_mm,
         };
-        rig.place(desc, config, pose);
+        rig.place(desc, config, ground, pose);
         rig
     }
 
@@ -319,27 +323,33 @@ impl Rig {
         &mut self,
         desc: &RobotDescription,
         config: &WorldConfig,
+        ground: &Ground,
         pose: &StartPose,
     ) {
         let [roll, pitch] = pose.tilt_rad;
-        let rot = Rotation::from_axis_angle(Vector::Y, roll as Real)
+        // On a slope the robot starts tilted with the ground, its legs at the pose.
+        let rot = ground.start_rotation()
+            * Rotation::from_axis_angle(Vector::Y, roll as Real)
             * Rotation::from_axis_angle(Vector::X, pitch as Real);
         self.set_trunk_and_joints(desc, Pose::from_parts(Vector::ZERO, rot), &pose.joints_rad);
-        // Lowest point of the robot's colliders relative to the trunk origin.
+        // The trunk height that puts the lowest foot (relative to the ground under it) on the
+        // ground: the largest of (ground height − foot bottom relative to the trunk origin).
         let r = desc.leg.foot_radius_m;
-        let mut lowest = f64::INFINITY;
+        let mut lift = f64::NEG_INFINITY;
         for leg in &self.legs {
             if let Some(c) = self.world.colliders.get(leg.foot) {
                 if let Some(p) = c.position_wrt_parent() {
                     if let Some(body) = self.world.bodies.get(leg.bodies[2]) {
-                        let z = f64::from((body.position() * *p).translation.z) - r;
-                        lowest = lowest.min(z);
+                        let foot = (body.position() * *p).translation;
+                        let bottom = f64::from(foot.z) - r;
+                        let under = ground.height_at(f64::from(foot.x), f64::from(foot.y));
+                        lift = lift.max(under - bottom);
                     }
                 }
             }
         }
         let clearance = config.on_stand_clearance_m.unwrap_or(0.0005);
-        let z = clearance - lowest;
+        let z = clearance + lift;
         self.set_trunk_and_joints(
             desc,
             Pose::from_parts(Vector::new(0.0, 0.0, z as Real), rot),

@@ -609,3 +609,60 @@ fn each_evaluation_draws_its_servos_and_masses_from_its_key_within_the_spread() 
         Err(WorldError::BadSpread { .. })
     ));
 }
+
+/// The robot held at its default pose on `terrain` for 3 s: the ground truth then.
+fn stand_on(terrain: Terrain, seed: u64) -> (GroundTruth, GroundTruth) {
+    let config = WorldConfig {
+        terrain,
+        seed,
+        noise: false,
+        ..WorldConfig::default()
+    };
+    let mut p = PhysicsPlant::dyret(config).unwrap();
+    let pose = p.description().default_pose_rad;
+    hold(&mut p, &pose);
+    let start = p.ground_truth();
+    p.step(Duration::from_secs(3));
+    (start, p.ground_truth())
+}
+
+#[test]
+fn the_robot_stands_on_rough_ground_and_on_a_slope_placed_on_the_ground_under_its_feet() {
+    let (flat_start, flat) = stand_on(Terrain::Flat, 1);
+    // 20 mm rough ground: placed higher (on the highest ground under a foot), settles onto
+    // it without falling, tilted a little.
+    let (rough_start, rough) = stand_on(Terrain::Rough { height_m: 0.02 }, 1);
+    assert!(!rough.fallen);
+    let lift = rough_start.position_m[2] - flat_start.position_m[2];
+    assert!((0.0..=0.0205).contains(&lift), "placed {lift} m higher");
+    assert!(rough.tilt_rad < 5f64.to_radians(), "{}", rough.tilt_rad);
+    assert!(
+        rough.position_m[2] > flat.position_m[2] - 0.005,
+        "rough {} vs flat {}",
+        rough.position_m[2],
+        flat.position_m[2]
+    );
+    // Another seed, another field: the robot stands differently.
+    let (_, other) = stand_on(Terrain::Rough { height_m: 0.02 }, 2);
+    assert_ne!(other.position_m, rough.position_m);
+    // A 10° slope: the robot starts tilted with it and stands where it was put.
+    let angle = 10f64.to_radians();
+    let (start, slope) = stand_on(Terrain::Slope { angle_rad: angle }, 1);
+    assert!((start.tilt_rad - angle).abs() < 1e-4, "{}", start.tilt_rad);
+    assert!(!slope.fallen);
+    assert!(
+        (slope.tilt_rad - angle).abs() < 1f64.to_radians(),
+        "{}",
+        slope.tilt_rad
+    );
+    let moved = (slope.position_m[1] - start.position_m[1]).abs();
+    // (Settling onto the servos' compliance moves it a few mm; a slide would not stop.)
+    assert!(moved < 0.01, "moved {moved} m along the slope");
+    assert!(matches!(
+        PhysicsPlant::dyret(WorldConfig {
+            terrain: Terrain::Rough { height_m: 0.5 },
+            ..WorldConfig::default()
+        }),
+        Err(WorldError::BadTerrain { .. })
+    ));
+}
