@@ -204,20 +204,48 @@ fn a_schedule_switches_once_at_its_point_and_the_journal_records_it() {
 
 #[test]
 fn schedules_that_narrow_or_switch_mid_generation_are_refused() {
+    use dyret::supervisor::config::ConfigError;
+    use dyret::supervisor::schedule::ScheduleError;
     let mut c = scheduled("bad", 1);
+    c.complexity = 0.1; // population 16: 16 still ends its first generation
+    c.validate().unwrap();
     c.complexity = 0.3;
-    assert!(c.validate().is_err(), "0.3 → 0.2 narrows");
+    assert!(
+        matches!(
+            c.validate(),
+            Err(ConfigError::Schedule(ScheduleError::Order { .. }))
+        ),
+        "0.3 → 0.2 narrows: {:?}",
+        c.validate()
+    );
     let mut c = scheduled("bad", 1);
     c.complexity_schedule[0].after_evaluations = 12;
+    c.budgets = vec![];
     assert!(
-        c.validate().is_err(),
-        "12 is not a generation end of population 8"
+        matches!(
+            c.validate(),
+            Err(ConfigError::Schedule(ScheduleError::NotAGenerationEnd {
+                after: 12,
+                population: 8,
+                ..
+            }))
+        ),
+        "{:?}",
+        c.validate()
     );
     let mut c = scheduled("bad", 1);
     c.budgets = vec![24];
     assert!(
-        c.validate().is_err(),
-        "24 is not a generation end of population 16 from 16"
+        matches!(
+            c.validate(),
+            Err(ConfigError::Budget {
+                budget: 24,
+                population: 16,
+                ..
+            })
+        ),
+        "24 is not a generation end of population 16 from 16: {:?}",
+        c.validate()
     );
 }
 
@@ -245,10 +273,17 @@ fn a_crash_at_every_journal_write_across_a_switch_resumes_to_the_same_result() {
         drop(sup);
         let mut sup = Supervisor::resume(&root.join("every")).unwrap();
         sup.set_durability(Durability::ProcessCrash);
-        let RunEnd::Finished(s) = sup.run(&mut ZdtEvaluator::default(), &mut auto()).unwrap()
-        else {
+        // The fake's speed depends on the complexity it was told, so a resumed run that read
+        // genes at the wrong stage would not end bit for bit as the reference.
+        let mut robot = ZdtEvaluator::default();
+        let RunEnd::Finished(s) = sup.run(&mut robot, &mut auto()).unwrap() else {
             panic!("crash at write {k}: did not finish")
         };
+        let told = &robot.complexities;
+        assert!(
+            told.iter().all(|&c| c == 0.0 || c == 0.2),
+            "crash at write {k}: told {told:?}"
+        );
         assert_eq!(bits(&s), bits(&expected), "crash at write {k}");
         assert_eq!(
             sup.engine().to_json().unwrap(),

@@ -553,9 +553,13 @@ fn a_complexity_schedule_is_an_arm_of_the_grid() {
         String::from_utf8_lossy(&dry.stderr)
     );
     assert!(text.contains("2 experiments (1 arms × 2 runs)"), "{text}");
-    assert!(
-        text.contains("0 %:") && text.contains("128 evaluations"),
-        "{text}"
-    );
-    assert!(text.contains("20 %:"), "{text}");
+    // Per run 64 evaluations at 0 % and 64 at 20 %.
+    let line = |pct: &str| {
+        text.lines()
+            .find(|l| l.trim_start().starts_with(pct))
+            .unwrap_or_else(|| panic!("no {pct} line: {text}"))
+            .to_string()
+    };
+    assert!(line("0 %:").contains(", 128 evaluations,"), "{text}");
+    assert!(line("20 %:").contains(", 128 evaluations,"), "{text}");
 }

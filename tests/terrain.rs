@@ -50,9 +50,30 @@ fn the_ground_changes_the_walk_as_it_should() {
         (rough - flat).abs() > 1e-3,
         "rough ground is not the flat floor: {rough}"
     );
-    // Noise off: one field (the world's seed), whatever the key; noise on: a field per key.
+    // Noise off: one field (the world's seed), whatever the key.
     assert_eq!(walk("rough:15", false, 1).to_bits(), rough.to_bits());
-    assert_ne!(walk("rough:15", true, 0), walk("rough:15", true, 1));
+}
+
+#[test]
+fn rough_ground_is_a_new_field_per_evaluation_key_with_noise_on() {
+    use dyret_sim::world::{PhysicsPlant, Terrain as World, WorldConfig};
+    let ground_after = |noise: bool, key: u64| {
+        let mut p = PhysicsPlant::dyret(WorldConfig {
+            terrain: World::Rough { height_m: 0.015 },
+            noise,
+            ..WorldConfig::default()
+        })
+        .unwrap();
+        let pose = p.default_start_pose();
+        p.reset_canonical(&pose, key);
+        let g = p.ground();
+        (0..50)
+            .map(|i| g.height_at(0.013 * f64::from(i), -0.021 * f64::from(i)))
+            .collect::<Vec<f64>>()
+    };
+    assert_ne!(ground_after(true, 1), ground_after(true, 2));
+    assert_eq!(ground_after(true, 1), ground_after(true, 1));
+    assert_eq!(ground_after(false, 1), ground_after(false, 2));
 }
 
 #[test]
@@ -83,7 +104,7 @@ fn evolve_records_the_terrain_and_refuses_what_it_cannot_build() {
     assert_eq!(config.terrain, Terrain::Rough { height_mm: 20.0 });
     let bad = Command::new(env!("CARGO_BIN_EXE_dyret"))
         .args(["evolve", "--sim", "--complexity", "0", "--evaluations", "8"])
-        .args(["--terrain", "slope:60"])
+        .args(["--terrain", "slope:25"])
         .arg("--state-dir")
         .arg(tmp.path())
         .output()

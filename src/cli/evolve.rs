@@ -45,7 +45,8 @@ pub struct EvolveArgs {
     /// never decrease; each switch point must end a generation.
     #[arg(long, value_name = "SCHEDULE", value_parser = super::values::complexity_schedule)]
     pub complexity_schedule: Option<super::values::ScheduleArg>,
-    /// Evaluation budget (a multiple of the population).
+    /// Evaluation budget (it must end a generation: a multiple of the population, or with a
+    /// schedule of the last stage's population from its switch point).
     #[arg(long)]
     pub evaluations: u64,
     /// Population size (default: the paper's for the complexity).
@@ -386,8 +387,14 @@ fn print_view(v: &ExperimentView) {
         } else {
             dyret::supervisor::schedule::format_schedule(c.complexity, &c.complexity_schedule)
         },
-        c.population_size()
-            .map_or_else(|e| format!("({e})"), |p| p.to_string()),
+        c.stages().map_or_else(
+            |e| format!("({e})"),
+            |stages| stages
+                .iter()
+                .map(|s| s.population.to_string())
+                .collect::<Vec<_>>()
+                .join(" → ")
+        ),
         c.seed,
         if c.morphology { ", morphology" } else { "" },
         super::control::state_name(&c.position_source),

@@ -2,6 +2,7 @@
 //! world ([`ParallelSimEvaluator`]: `--threads` simulated robots at once, each running the
 //! robot's own control loop), as fast as the CPU allows, resets confirmed automatically.
 
+use dyret::supervisor::schedule::{is_generation_end, ScheduleStage};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
@@ -25,7 +26,8 @@ struct Progress {
     interrupted: Arc<AtomicBool>,
     started: Instant,
     generation: Option<u64>,
-    population: u64,
+    /// The run's stages: where generations end (a schedule changes the population).
+    stages: Vec<ScheduleStage>,
     last_speed: f64,
     best_speed: f64,
     falls: u64,
@@ -51,7 +53,7 @@ impl Operator for Progress {
             self.best_speed = self.best_speed.max(record.fitness.speed_m_per_min);
             self.falls += u64::from(record.raw.fell);
             let done = ctx.evaluations + 1;
-            if done == ctx.budget || (self.population > 0 && done.is_multiple_of(self.population)) {
+            if done == ctx.budget || is_generation_end(&self.stages, done) {
                 self.report(done, ctx.budget);
                 self.generation = Some(ctx.generation + 1);
             }
@@ -78,7 +80,12 @@ pub(super) fn run_sim(args: &EvolveArgs) -> anyhow::Result<()> {
     let config = build_config(args, "sim", "dyret evolve --sim")?;
     let sim = SimEvaluatorConfig::of(&config);
     let id = config.id.clone();
-    let population = config.population_size()? as u64;
+    let stages = config.stages()?;
+    let population = stages
+        .iter()
+        .map(|s| s.population.to_string())
+        .collect::<Vec<_>>()
+        .join(" → ");
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let mut supervisor = Supervisor::open_or_create(&args.out, config)
@@ -113,7 +120,7 @@ pub(super) fn run_sim(args: &EvolveArgs) -> anyhow::Result<()> {
         interrupted: interrupted.clone(),
         started,
         generation: None,
-        population,
+        stages,
         last_speed: 0.0,
         best_speed: 0.0,
         falls: 0,

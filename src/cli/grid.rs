@@ -301,6 +301,30 @@ fn refuse_per_budget_layout(out: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Keeps one terrain per grid directory: the report compares cells on one ground.
+fn refuse_another_terrain(out: &Path, terrain: dyret::supervisor::Terrain) -> anyhow::Result<()> {
+    let Ok(listing) = dyret::supervisor::list_experiments(out) else {
+        return Ok(());
+    };
+    if let Some(other) = listing.iter().find_map(|l| {
+        l.view
+            .as_ref()
+            .ok()
+            .filter(|v| v.config.description.starts_with("dyret grid:"))
+            .filter(|v| v.config.terrain != terrain)
+            .map(|v| (l.dir.clone(), v.config.terrain))
+    }) {
+        bail!(
+            "{} holds grid experiments on terrain {} ({}), this grid is on {terrain}; give it \
+             another --state-dir (one terrain per grid directory)",
+            out.display(),
+            other.1,
+            other.0.display()
+        );
+    }
+    Ok(())
+}
+
 /// Runs `dyret grid`.
 pub fn run(args: &GridArgs) -> anyhow::Result<()> {
     match &args.command {
@@ -311,6 +335,9 @@ pub fn run(args: &GridArgs) -> anyhow::Result<()> {
     let all = configs(args)?;
     if args.dry_run {
         return dry_run(args, &all);
+    }
+    if let Ok(out) = args.out() {
+        refuse_another_terrain(out, args.terrain)?;
     }
     if args.slurm.slurm {
         return super::grid_slurm::write_and_submit(

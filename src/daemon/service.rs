@@ -215,12 +215,14 @@ impl DaemonService {
                         .into(),
                 ))
             }
-            _ if !config.terrain.is_flat() => return Err(bad(format!(
+            _ if !config.terrain.is_flat() => {
+                return Err(bad(format!(
                 "terrain {}: the daemon's robot walks on the ground it stands on (the lab's, or \
                      the simulated daemon's flat floor); run other terrains in-process with \
                      `dyret evolve --sim --terrain`",
                 config.terrain
-            ))),
+            )))
+            }
             _ if status.backend == "sim" && !config.sim_noise => {
                 return Err(bad(
                     "sim_noise false: this daemon's simulated robot has its sensor noise on; run \

@@ -110,11 +110,12 @@ pub struct ExperimentConfig {
     /// empty for a fixed complexity.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub complexity_schedule: Vec<ScheduleStep>,
-    /// Evaluation budget: kept evaluations (discarded and faulted ones do not count). A
-    /// multiple of the population, so the run ends on a complete generation.
+    /// Evaluation budget: kept evaluations (discarded and faulted ones do not count). It must
+    /// end a generation (a multiple of the population; with a schedule, of the last stage's
+    /// population counted from where that stage begins).
     pub evaluations: u64,
     /// Smaller budgets read along the run: the summary records the population's hypervolume
-    /// and front when each is spent (ascending, each a multiple of the population and below
+    /// and front when each is spent (ascending, each at a generation end and below
     /// `evaluations`, which is always read).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub budgets: Vec<u64>,
@@ -188,12 +189,17 @@ pub enum ConfigError {
         population: usize,
     },
     /// The budget would end in the middle of a generation.
-    #[error("the evaluation budget {budget} is not a multiple of the population {population}")]
+    #[error(
+        "the evaluation budget {budget} does not end a generation (population {population} \
+         from {since} evaluations on)"
+    )]
     BudgetNotMultiple {
         /// The budget.
         budget: u64,
-        /// The population size.
+        /// The population size of the stage it falls in.
         population: usize,
+        /// Where that stage begins (0 without a complexity schedule).
+        since: u64,
     },
     /// A non-positive, non-finite or absurd evaluation length.
     #[error(
@@ -438,9 +444,11 @@ impl ExperimentConfig {
         let population_at =
             |budget: u64| super::schedule::stage_ending_at(&stages, budget).population;
         if !is_generation_end(&stages, self.evaluations) {
+            let stage = super::schedule::stage_ending_at(&stages, self.evaluations);
             return Err(ConfigError::BudgetNotMultiple {
                 budget: self.evaluations,
-                population: population_at(self.evaluations),
+                population: stage.population,
+                since: stage.since,
             });
         }
         let mut previous = 0;

@@ -74,8 +74,12 @@ impl Default for ZdtEvaluator {
 impl ZdtEvaluator {
     /// The samples that score (very nearly) [`zdt_targets`]: forward position growing at the
     /// target speed, roll alternating ±a so that its standard deviation is a = −stability.
+    ///
+    /// The speed is scaled by 1 + the complexity last set (unchanged at complexity 0), so that
+    /// an evaluation read at the wrong stage of a complexity schedule scores differently.
     pub fn samples_for(&self, genotype: &[f64]) -> Vec<SampleRecord> {
-        let (speed_m_per_min, stability) = zdt_targets(genotype);
+        let (speed, stability) = zdt_targets(genotype);
+        let speed_m_per_min = speed * (1.0 + self.complexities.last().copied().unwrap_or(0.0));
         let amplitude = -stability;
         (0..self.samples)
             .map(|i| {

@@ -7,8 +7,9 @@ use thiserror::Error;
 
 /// The highest rough ground, mm (the simulator's limit).
 pub const MAX_ROUGH_MM: f64 = 100.0;
-/// The steepest slope, degrees (the simulator's limit).
-pub const MAX_SLOPE_DEG: f64 = 45.0;
+/// The steepest slope, degrees (the simulator's limit: the robot starts tilted with it, and
+/// the control loop's fall rule allows 30° of tilt from vertical).
+pub const MAX_SLOPE_DEG: f64 = 20.0;
 
 /// The ground of an experiment's simulated robot.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -129,7 +130,7 @@ mod tests {
                 "{bad}"
             );
         }
-        for bad in ["rough:0", "rough:150", "slope:60"] {
+        for bad in ["rough:0", "rough:150", "slope:25"] {
             assert!(
                 matches!(bad.parse::<Terrain>(), Err(TerrainError::Range(_))),
                 "{bad}"

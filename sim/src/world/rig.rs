@@ -334,15 +334,18 @@ impl Rig {
         self.set_trunk_and_joints(desc, Pose::from_parts(Vector::ZERO, rot), &pose.joints_rad);
         // The trunk height that puts the lowest foot (relative to the ground under it) on the
         // ground: the largest of (ground height − foot bottom relative to the trunk origin).
+        // The foot sphere clears the ground near it (rough cells within its radius; a slope's
+        // tilted normal needs r/cos θ above the plane).
         let r = desc.leg.foot_radius_m;
+        let sphere = r * ground.clearance_factor();
         let mut lift = f64::NEG_INFINITY;
         for leg in &self.legs {
             if let Some(c) = self.world.colliders.get(leg.foot) {
                 if let Some(p) = c.position_wrt_parent() {
                     if let Some(body) = self.world.bodies.get(leg.bodies[2]) {
                         let foot = (body.position() * *p).translation;
-                        let bottom = f64::from(foot.z) - r;
-                        let under = ground.height_at(f64::from(foot.x), f64::from(foot.y));
+                        let bottom = f64::from(foot.z) - sphere;
+                        let under = ground.highest_near(f64::from(foot.x), f64::from(foot.y), r);
                         lift = lift.max(under - bottom);
                     }
                 }

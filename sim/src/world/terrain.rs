@@ -5,8 +5,9 @@
 //!   node every [`ROUGH_CELL_M`]. Each node's height is drawn uniformly from [0, H], and the
 //!   ground is linear between nodes (two triangles per cell). Outside the square is the flat
 //!   floor. The heights come from a hash of the node and the seed, so [`Ground::height_at`]
-//!   needs no table and agrees with the collider everywhere. It is exact at the nodes and
-//!   within the cell's corner range elsewhere.
+//!   needs no table: it is exact at the nodes and interpolates bilinearly between them (within
+//!   the cell's relief of the collider's triangles), and [`Ground::highest_near`] bounds the
+//!   ground under a foot from above.
 //! - **Slope**: the plane rising at the given angle along +y (the robot's forward direction at
 //!   the start), through the origin: walking forward is walking uphill.
 //!
@@ -21,8 +22,10 @@ pub const ROUGH_SIZE_M: f64 = 8.0;
 /// Node spacing of the rough patch, m: a few foot diameters (the foot sphere is 28 mm across),
 /// so a foot meets a new slope at most steps.
 pub const ROUGH_CELL_M: f64 = 0.05;
-/// The steepest slope the world accepts, rad (45°).
-pub const MAX_SLOPE_RAD: f64 = std::f64::consts::FRAC_PI_4;
+/// The steepest slope the world accepts, rad (20°). The robot starts tilted with the slope and
+/// its control loop's fall rule measures tilt from vertical (30° by default), so steeper
+/// slopes would leave a walk almost no margin before it counts as a fall.
+pub const MAX_SLOPE_RAD: f64 = 20.0 * std::f64::consts::PI / 180.0;
 /// The highest rough ground the world accepts, m (0.1 m: higher than the robot lifts a foot).
 pub const MAX_ROUGH_HEIGHT_M: f64 = 0.1;
 
@@ -45,7 +48,7 @@ pub enum Terrain {
 }
 
 impl Terrain {
-    /// Whether the world can build it (a rough height in (0, 0.1] m, a slope within ±45°).
+    /// Whether the world can build it (a rough height in (0, 0.1] m, a slope within ±20°).
     pub fn is_valid(&self) -> bool {
         match *self {
             Terrain::Flat => true,
@@ -71,6 +74,14 @@ fn rough_nodes() -> usize {
     (ROUGH_SIZE_M / ROUGH_CELL_M).round() as usize + 1
 }
 
+/// (x, y) in node units of the rough patch (node (0, 0) at its corner), if inside it.
+fn patch_coordinates(x: f64, y: f64) -> Option<(f64, f64)> {
+    let half = ROUGH_SIZE_M / 2.0;
+    let (u, v) = ((x + half) / ROUGH_CELL_M, (y + half) / ROUGH_CELL_M);
+    let last = (rough_nodes() - 1) as f64;
+    ((0.0..=last).contains(&u) && (0.0..=last).contains(&v)).then_some((u, v))
+}
+
 impl Ground {
     /// The height of node (`kx`, `ky`) of a rough patch, whose node (0, 0) is at
     /// (−size/2, −size/2).
@@ -81,27 +92,59 @@ impl Ground {
         unit * height_m
     }
 
-    /// The ground's height at (x, y), m. On rough ground: the node height at a node, and
-    /// between nodes the highest of the cell's four corners (the placement must not put a foot
-    /// inside the ground, so it errs upwards by at most the cell's relief).
+    /// The ground's height at (x, y), m: exact on flat ground and slopes and at the rough
+    /// patch's nodes; between nodes the bilinear interpolation of the cell's corners (the
+    /// collider's two triangles differ from it by less than the cell's relief).
     pub fn height_at(&self, x: f64, y: f64) -> f64 {
         match self.terrain {
             Terrain::Flat => 0.0,
             Terrain::Slope { angle_rad } => y * angle_rad.tan(),
             Terrain::Rough { height_m } => {
-                let half = ROUGH_SIZE_M / 2.0;
-                let (u, v) = ((x + half) / ROUGH_CELL_M, (y + half) / ROUGH_CELL_M);
-                let last = (rough_nodes() - 1) as f64;
-                if !(0.0..=last).contains(&u) || !(0.0..=last).contains(&v) {
+                let Some((u, v)) = patch_coordinates(x, y) else {
                     return 0.0;
-                }
+                };
                 let (i0, j0) = (u.floor() as usize, v.floor() as usize);
                 let (i1, j1) = (u.ceil() as usize, v.ceil() as usize);
-                [(i0, j0), (i1, j0), (i0, j1), (i1, j1)]
-                    .iter()
-                    .map(|&(kx, ky)| self.node_height(height_m, kx, ky))
-                    .fold(0.0, f64::max)
+                let (fu, fv) = (u - u.floor(), v - v.floor());
+                let h = |kx, ky| self.node_height(height_m, kx, ky);
+                let bottom = h(i0, j0) * (1.0 - fu) + h(i1, j0) * fu;
+                let top = h(i0, j1) * (1.0 - fu) + h(i1, j1) * fu;
+                bottom * (1.0 - fv) + top * fv
             }
+        }
+    }
+
+    /// An upper bound of the ground's height within `radius` of (x, y) (horizontally), m:
+    /// where a foot sphere of that radius may touch it. Rough ground: the highest node of every
+    /// cell the square of side 2·`radius` around the point overlaps.
+    pub fn highest_near(&self, x: f64, y: f64, radius: f64) -> f64 {
+        match self.terrain {
+            Terrain::Flat | Terrain::Slope { .. } => self.height_at(x, y),
+            Terrain::Rough { height_m } => {
+                let last = rough_nodes() - 1;
+                let index = |c: f64| {
+                    let k = (c + ROUGH_SIZE_M / 2.0) / ROUGH_CELL_M;
+                    k.clamp(0.0, last as f64)
+                };
+                let (kx0, kx1) = (index(x - radius).floor(), index(x + radius).ceil());
+                let (ky0, ky1) = (index(y - radius).floor(), index(y + radius).ceil());
+                let mut top = 0.0f64;
+                for kx in kx0 as usize..=kx1 as usize {
+                    for ky in ky0 as usize..=ky1 as usize {
+                        top = top.max(self.node_height(height_m, kx, ky));
+                    }
+                }
+                top
+            }
+        }
+    }
+
+    /// How much higher than `radius` above the ground a sphere's centre must be to clear it
+    /// straight below: 1/cos θ on a slope (the plane's normal is tilted), 1 elsewhere.
+    pub fn clearance_factor(&self) -> f64 {
+        match self.terrain {
+            Terrain::Slope { angle_rad } => 1.0 / angle_rad.cos(),
+            Terrain::Flat | Terrain::Rough { .. } => 1.0,
         }
     }
 
@@ -190,13 +233,16 @@ mod tests {
             }
         }
         assert!(top > 0.02, "heights fill [0, 0.03]: max {top}");
-        // Between nodes the collider is below the placement's height and above the floor.
+        // Between nodes: the collider is within the cell's relief of the bilinear height, and
+        // below the placement's bound.
         for (x, y) in [(0.012, 0.031), (-1.234, 0.777), (2.5, -3.3)] {
             let got = collider_height(&ground, x, y).unwrap();
+            assert!((got - ground.height_at(x, y)).abs() <= 0.03, "{x}, {y}");
             assert!(
-                got <= ground.height_at(x, y) + 1e-4 && got >= -1e-6,
+                got <= ground.highest_near(x, y, 0.0) + 1e-4 && got >= -1e-6,
                 "{x}, {y}"
             );
+            assert!(ground.highest_near(x, y, 0.014) >= ground.highest_near(x, y, 0.0));
         }
         // Outside the patch: the floor.
         assert_eq!(collider_height(&ground, 5.0, 0.0), Some(0.0));
