@@ -504,28 +504,47 @@ fn a_complexity_schedule_is_an_arm_of_the_grid() {
     let summary: serde_json::Value =
         serde_json::from_slice(&fs::read(cell.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["population"].as_array().unwrap().len(), 16);
-    // The report and the recommendation compare fixed complexities only, and say so.
+    // The report compares the schedule with the fixed complexity in a section of its own.
     let report_dir = tmp.path().join("report");
-    for args in [
+    let o = Command::new(BIN)
+        .arg("report")
+        .arg(&out)
+        .arg("--report-dir")
+        .arg(&report_dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = parse_csv(&report_dir.join("schedules.csv"));
+    let arms: Vec<(String, String)> = rows[1..]
+        .iter()
+        .map(|r| (r[0].clone(), r[1].clone()))
+        .collect();
+    assert_eq!(
+        arms,
         vec![
-            "report".to_string(),
-            out.display().to_string(),
-            "--report-dir".into(),
-            report_dir.display().to_string(),
-        ],
-        vec![
-            "recommend".into(),
-            "--budget".into(),
-            "32".into(),
-            "--grid".into(),
-            out.display().to_string(),
-        ],
-    ] {
-        let o = Command::new(BIN).args(&args).output().unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(!o.status.success(), "{args:?}");
-        assert!(err.contains("complexity schedule"), "{args:?}: {err}");
-    }
+            ("16".into(), "0 %".into()),
+            ("16".into(), "0:0;16:0.2".into()),
+            ("32".into(), "0 %".into()),
+            ("32".into(), "0:0;16:0.2".into()),
+        ]
+    );
+    let html = fs::read_to_string(report_dir.join("index.html")).unwrap();
+    assert!(html.contains("Complexity schedules against fixed complexities"));
+    assert!(report_dir
+        .join("fig11-schedules-over-evaluations.svg")
+        .exists());
+    // The fixed complexities' own tables hold the fixed arm only.
+    let cells = parse_csv(&report_dir.join("cells.csv"));
+    assert!(cells[1..].iter().all(|r| r[1] == "0"), "{cells:?}");
+    // `recommend` compares fixed complexities only, and says so.
+    let o = Command::new(BIN)
+        .args(["recommend", "--budget", "32", "--grid"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("complexity schedule"), "{err}");
     // Its dry run counts the schedule's evaluations at each stage's complexity.
     let dry = Command::new(BIN)
         .args([

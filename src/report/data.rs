@@ -356,6 +356,7 @@ pub fn variant_of(config: &ExperimentConfig) -> serde_json::Value {
             "seed",
             "evaluations",
             "budgets",
+            "complexity_schedule",
         ] {
             o.remove(k);
         }

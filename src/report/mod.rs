@@ -12,12 +12,17 @@
 //!   confidence band shaded, ± one standard deviation as bars.
 //! - **Pareto front** of the best run of the best complexity of each budget, over all its kept
 //!   evaluations.
+//! - **Complexity schedules** ([`schedules`]), when the directory has them: per budget every
+//!   arm's hypervolume, Kruskal–Wallis over all arms, each schedule against the best fixed
+//!   complexity (Holm-adjusted Mann–Whitney U), and the arms over evaluations; every other
+//!   figure and table is of the fixed complexities.
 //! - **Parameters over the run** (Fig. 10): for that cell, pooled over its runs, a 2-D histogram
 //!   of each gait parameter's value against the evaluation number.
 
 pub mod analysis;
 pub mod data;
 pub mod recommend;
+pub mod schedules;
 pub mod stats;
 pub mod svg;
 
@@ -89,13 +94,12 @@ pub enum ReportError {
         /// The fields that differ.
         fields: String,
     },
-    /// An experiment with a complexity schedule: its figures and tests would be drawn at its
-    /// starting complexity, mixed with the fixed ones.
+    /// Only scheduled experiments: schedules are compared with fixed complexities.
     #[error(
-        "{0} has a complexity schedule; the report compares fixed complexities only (read its \
-         summary.json, or `dyret experiment show`)"
+        "{0} holds complexity schedules but no fixed complexity to compare them with (run the \
+         grid with --complexities too)"
     )]
-    Scheduled(String),
+    OnlySchedules(PathBuf),
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + '_ {
@@ -521,15 +525,23 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles, ReportError> 
         .iter()
         .map(|d| load_experiment(d))
         .collect::<Result<_, _>>()?;
-    if let Some(e) = exps
-        .iter()
-        .find(|e| !e.config.complexity_schedule.is_empty())
-    {
-        return Err(ReportError::Scheduled(name_of(e)));
+    // Schedules get a section of their own; everything else is drawn from the fixed arms.
+    let (fixed, scheduled): (Vec<ExperimentData>, Vec<ExperimentData>) = exps
+        .into_iter()
+        .partition(|e| e.config.complexity_schedule.is_empty());
+    if fixed.is_empty() {
+        return Err(ReportError::OnlySchedules(dir.to_path_buf()));
     }
+    let schedule_section: Option<Vec<ExperimentData>> =
+        (!scheduled.is_empty()).then(|| fixed.iter().chain(&scheduled).cloned().collect());
+    let exps = fixed;
     if let Some(first) = exps.first() {
         let want = variant_of(&first.config);
-        if let Some(other) = exps.iter().find(|e| variant_of(&e.config) != want) {
+        if let Some(other) = exps
+            .iter()
+            .chain(schedule_section.iter().flatten())
+            .find(|e| variant_of(&e.config) != want)
+        {
             let mut a = first.config.clone();
             let mut b = other.config.clone();
             for c in [&mut a, &mut b] {
@@ -632,6 +644,28 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles, ReportError> 
         ));
     }
 
+    // Schedules against the fixed complexities, at every budget any arm reads.
+    let mut csv_extra = Vec::new();
+    let mut section = String::new();
+    if let Some(all) = &schedule_section {
+        let arms = schedules::arms(all);
+        let read: BTreeSet<u64> = all.iter().flat_map(|e| e.config.read_budgets()).collect();
+        let comparisons: Vec<schedules::BudgetComparison> =
+            read.iter().map(|&b| schedules::compare(&arms, b)).collect();
+        let last = read.last().copied().unwrap_or(largest);
+        figures.push((
+            "fig11-schedules-over-evaluations.svg".into(),
+            format!("Hypervolume of the population at every generation end, mean per arm over its runs, fixed complexities and complexity schedules (thicker), to {last} evaluations."),
+            schedules::figure(&arms, last),
+        ));
+        section = schedules::html(&comparisons);
+        csv_extra.push((
+            "schedules.csv",
+            schedules::csv(&comparisons),
+            "per budget and arm (fixed complexity or schedule): the population hypervolume's statistics and each schedule's test against the best fixed complexity (raw and Holm-adjusted p)",
+        ));
+    }
+
     let mut svgs = Vec::new();
     for (file, _, svg) in &figures {
         let p = out.join(file);
@@ -639,7 +673,8 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles, ReportError> 
         svgs.push(p);
     }
 
-    let csv_files = csvs(&exps, &cells, &analyses);
+    let mut csv_files = csvs(&exps, &cells, &analyses);
+    csv_files.extend(csv_extra);
     let mut csv_paths = Vec::new();
     for (file, text, _) in &csv_files {
         let p = out.join(file);
@@ -657,6 +692,7 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles, ReportError> 
         &csv_files,
         finished,
         paired,
+        &section,
     );
     std::fs::write(&html, page).map_err(io(&html))?;
     Ok(ReportFiles {
@@ -815,6 +851,7 @@ fn html_page(
     csv_files: &[(&'static str, String, &'static str)],
     finished: usize,
     paired: bool,
+    schedule_section: &str,
 ) -> String {
     let mut h = String::new();
     let _ = writeln!(
@@ -897,6 +934,7 @@ fn html_page(
         }
         let _ = writeln!(h, "</table>");
     }
+    h.push_str(schedule_section);
     let _ = writeln!(h, "<h2>Figures</h2>");
     for (file, caption, svg) in figures {
         let _ = writeln!(
