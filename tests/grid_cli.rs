@@ -536,15 +536,24 @@ fn a_complexity_schedule_is_an_arm_of_the_grid() {
     // The fixed complexities' own tables hold the fixed arm only.
     let cells = parse_csv(&report_dir.join("cells.csv"));
     assert!(cells[1..].iter().all(|r| r[1] == "0"), "{cells:?}");
-    // `recommend` compares fixed complexities only, and says so.
+    // `recommend` recommends a fixed complexity and sets the schedule against the best one.
     let o = Command::new(BIN)
-        .args(["recommend", "--budget", "32", "--grid"])
+        .args(["recommend", "--budget", "32", "--json", "--grid"])
         .arg(&out)
         .output()
         .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success());
-    assert!(err.contains("complexity schedule"), "{err}");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["complexity"], 0.0);
+    assert_eq!(r["schedules"][0]["schedule"], "0:0,16:0.2");
+    assert_eq!(r["schedules"][0]["runs"], 1);
+    assert!(
+        r["schedule_verdict"]
+            .as_str()
+            .unwrap()
+            .starts_with("no schedule is detectably better"),
+        "{r}"
+    );
     // Its dry run counts the schedule's evaluations at each stage's complexity.
     let dry = Command::new(BIN)
         .args([

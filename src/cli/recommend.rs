@@ -28,6 +28,8 @@ pub struct RecommendArgs {
 
 /// Runs `dyret recommend`.
 pub fn run(args: &RecommendArgs) -> anyhow::Result<()> {
+    // With --grid: the experiments with a complexity schedule, and all of them.
+    let mut with_schedules: Option<Vec<dyret::report::data::ExperimentData>> = None;
     let (values, source) = if let Some(dir) = &args.grid {
         let dirs = dyret::report::data::experiment_dirs(dir)
             .with_context(|| format!("reading {}", dir.display()))?;
@@ -36,16 +38,22 @@ pub fn run(args: &RecommendArgs) -> anyhow::Result<()> {
             .map(|d| dyret::report::data::load_experiment(d))
             .collect::<Result<Vec<_>, _>>()
             .with_context(|| format!("reading the grid in {}", dir.display()))?;
-        if let Some(e) = exps
+        // The recommendation is a fixed complexity; schedules are then set against the best.
+        let fixed: Vec<_> = exps
             .iter()
-            .find(|e| !e.config.complexity_schedule.is_empty())
-        {
-            anyhow::bail!(
-                "{} has a complexity schedule; recommendations compare fixed complexities only",
-                e.dir.display()
-            );
+            .filter(|e| e.config.complexity_schedule.is_empty())
+            .cloned()
+            .collect();
+        if fixed.len() < exps.len() {
+            if fixed.is_empty() {
+                anyhow::bail!(
+                    "{} holds complexity schedules but no fixed complexity to compare them with",
+                    dir.display()
+                );
+            }
+            with_schedules = Some(exps);
         }
-        (runs_of_experiments(&exps), dir.display().to_string())
+        (runs_of_experiments(&fixed), dir.display().to_string())
     } else if let Some(file) = &args.runs {
         let text =
             std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
@@ -60,6 +68,25 @@ pub fn run(args: &RecommendArgs) -> anyhow::Result<()> {
         )
     };
     let r = recommend(&values, args.budget)?;
+    let schedules = with_schedules.as_ref().map(|all| {
+        let arms = dyret::report::schedules::arms(all);
+        dyret::report::schedules::compare(&arms, r.budget)
+    });
+    let schedule_rows: Vec<serde_json::Value> = schedules
+        .iter()
+        .flat_map(|c| c.rows.iter().filter(|row| row.scheduled))
+        .map(|row| {
+            serde_json::json!({
+                "schedule": row.label,
+                "runs": row.values.len(),
+                "mean": row.stats.map(|s| s.mean),
+                "ci95": row.stats.map(|s| [s.mean - s.ci95, s.mean + s.ci95]),
+                "p_against_best_fixed": row.against_best_fixed.map(|(t, _)| t.p_value),
+                "holm_p_against_best_fixed": row.against_best_fixed.map(|(_, p)| p),
+            })
+        })
+        .collect();
+    let schedule_verdict = schedules.as_ref().map(schedule_verdict);
     let rows: Vec<serde_json::Value> = r
         .analysis
         .rows
@@ -88,6 +115,8 @@ pub fn run(args: &RecommendArgs) -> anyhow::Result<()> {
                     "test": name, "statistic": t.statistic, "p_value": t.p_value,
                 })),
                 "complexities": rows,
+                "schedules": schedule_rows,
+                "schedule_verdict": schedule_verdict,
                 "source": source,
             })
         );
@@ -128,5 +157,61 @@ pub fn run(args: &RecommendArgs) -> anyhow::Result<()> {
                 .unwrap_or_else(|| "(best)".into())
         );
     }
+    if let (Some(c), Some(verdict)) = (&schedules, &schedule_verdict) {
+        println!("  schedules: {verdict}");
+        println!("  schedule               runs   mean    95 % CI            Holm p vs best fixed");
+        for row in c.rows.iter().filter(|row| row.scheduled) {
+            println!(
+                "  {:<21}  {:>4}  {:>7}  {:<17}  {}",
+                row.label,
+                row.values.len(),
+                row.stats
+                    .map(|s| format!("{:.3}", s.mean))
+                    .unwrap_or_else(|| "–".into()),
+                row.stats
+                    .map(|s| format!("{:.3} – {:.3}", s.mean - s.ci95, s.mean + s.ci95))
+                    .unwrap_or_else(|| "–".into()),
+                row.against_best_fixed
+                    .map(|(_, p)| dyret::report::analysis::p_text(p))
+                    .unwrap_or_else(|| "–".into())
+            );
+        }
+    }
     Ok(())
+}
+
+/// Whether a schedule beats the fixed complexity with the highest mean at the budget: the best
+/// such schedule (higher mean, Holm-adjusted Mann–Whitney U below 5 %), or that none does.
+fn schedule_verdict(c: &dyret::report::schedules::BudgetComparison) -> String {
+    let fixed_mean = c
+        .rows
+        .iter()
+        .filter(|row| !row.scheduled)
+        .filter_map(|row| row.stats.map(|s| s.mean))
+        .fold(f64::MIN, f64::max);
+    let better = c
+        .rows
+        .iter()
+        .filter(|row| row.scheduled)
+        .filter(|row| row.stats.is_some_and(|s| s.mean > fixed_mean))
+        .filter(|row| {
+            row.against_best_fixed
+                .is_some_and(|(_, p)| p < dyret::report::analysis::ALPHA)
+        })
+        .max_by(|a, b| {
+            let m = |r: &dyret::report::schedules::ArmRow| r.stats.map_or(f64::MIN, |s| s.mean);
+            m(a).total_cmp(&m(b))
+        });
+    let best_fixed = c.best_fixed.as_deref().unwrap_or("–");
+    match better {
+        Some(row) => format!(
+            "{} is better than the best fixed complexity ({best_fixed}) at {} evaluations",
+            row.label, c.budget
+        ),
+        None => format!(
+            "no schedule is detectably better than the best fixed complexity ({best_fixed}) at {} \
+             evaluations",
+            c.budget
+        ),
+    }
 }
