@@ -10,12 +10,11 @@ use std::time::{Duration, Instant};
 use dyret::evolution::PopulationRounding;
 use dyret::gait::params::{ranges_at, GAIT_PARAMS, MORPHOLOGY_PARAMS};
 use dyret::gait::{Complexity, GaitParams, Genotype};
-use dyret::supervisor::fake::ZdtEvaluator;
-use dyret::supervisor::journal::{read_journal, Entry, JournalError, JOURNAL_FILE, SUMMARY_FILE};
+use dyret::supervisor::fake::{crash_then_resume, ZdtEvaluator};
+use dyret::supervisor::journal::{read_journal, Entry, JOURNAL_FILE, SUMMARY_FILE};
 use dyret::supervisor::schedule::{stages, widenings};
 use dyret::supervisor::{
-    parse_schedule, AutomaticOperator, Durability, ExperimentConfig, OperatorAction, RunEnd,
-    ScheduleStep, Summary, Supervisor, SupervisorError,
+    AutomaticOperator, ExperimentConfig, OperatorAction, RunEnd, ScheduleStep, Summary, Supervisor,
 };
 use proptest::prelude::*;
 use rand::{RngExt, SeedableRng};
@@ -117,9 +116,7 @@ fn auto() -> AutomaticOperator {
 /// evaluations with a switch after the 16th.
 fn scheduled(id: &str, seed: u64) -> ExperimentConfig {
     let mut config = ExperimentConfig::new(id, 0.0, 48, seed);
-    let (start, steps) = parse_schedule("0:0,16:0.2").unwrap();
-    config.complexity = start;
-    config.complexity_schedule = steps;
+    config.set_complexity_schedule("0:0,16:0.2").unwrap();
     config.budgets = vec![16, 32];
     config
 }
@@ -260,25 +257,10 @@ fn a_crash_at_every_journal_write_across_a_switch_resumes_to_the_same_result() {
     assert!(writes > 100, "{writes}");
     for k in 0..writes {
         let root = tmp.path().join(format!("crash-{k}"));
-        let mut sup = Supervisor::create(&root, config.clone()).unwrap();
-        sup.set_durability(Durability::ProcessCrash);
-        sup.journal_mut().inject_crash(k, (k as usize * 41) % 250);
-        let err = sup
-            .run(&mut ZdtEvaluator::default(), &mut auto())
-            .unwrap_err();
-        assert!(matches!(
-            err,
-            SupervisorError::Journal(JournalError::InjectedCrash(_))
-        ));
-        drop(sup);
-        let mut sup = Supervisor::resume(&root.join("every")).unwrap();
-        sup.set_durability(Durability::ProcessCrash);
         // The fake's speed depends on the complexity it was told, so a resumed run that read
         // genes at the wrong stage would not end bit for bit as the reference.
         let mut robot = ZdtEvaluator::default();
-        let RunEnd::Finished(s) = sup.run(&mut robot, &mut auto()).unwrap() else {
-            panic!("crash at write {k}: did not finish")
-        };
+        let (s, sup) = crash_then_resume(&root, &config, k, (k as usize * 41) % 250, &mut robot);
         let told = &robot.complexities;
         assert!(
             told.iter().all(|&c| c == 0.0 || c == 0.2),
@@ -352,9 +334,7 @@ fn kill_when(state: &Path, ready: impl Fn(&str) -> bool) -> String {
 fn sigkill_just_before_and_just_after_a_switch_resumes_to_the_uninterrupted_result() {
     let tmp = tempfile::tempdir().unwrap();
     let mut config = ExperimentConfig::new("k9", 0.0, 48, 13);
-    let (start, steps) = parse_schedule("0:0,16:0.2").unwrap();
-    config.complexity = start;
-    config.complexity_schedule = steps;
+    config.set_complexity_schedule("0:0,16:0.2").unwrap();
     let (expected, engine, _) = reference(&tmp.path().join("ref"), &config);
 
     let state = tmp.path().join("killed");

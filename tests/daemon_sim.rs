@@ -431,13 +431,15 @@ fn walks_and_experiments_above_the_complexity_cap_are_refused() {
         "{}",
         err.message
     );
+    let refused = |config: dyret::supervisor::ExperimentConfig| {
+        d.service()
+            .handle(Request::ExperimentStart {
+                config: Box::new(config),
+            })
+            .unwrap_err()
+    };
     let config = dyret::supervisor::ExperimentConfig::new("over-cap", 0.7, 64, 1);
-    let err = d
-        .service()
-        .handle(Request::ExperimentStart {
-            config: Box::new(config),
-        })
-        .unwrap_err();
+    let err = refused(config);
     assert!(
         err.message.contains("limits.max_complexity"),
         "{}",
@@ -445,16 +447,9 @@ fn walks_and_experiments_above_the_complexity_cap_are_refused() {
     );
     // A schedule that starts below the cap and widens above it is refused too.
     let mut config = dyret::supervisor::ExperimentConfig::new("schedule-over-cap", 0.1, 128, 1);
-    let (start, steps) = dyret::supervisor::parse_schedule("0:0.1,64:0.6").unwrap();
-    config.complexity = start;
-    config.complexity_schedule = steps;
+    config.set_complexity_schedule("0:0.1,64:0.6").unwrap();
     config.validate().expect("a valid schedule");
-    let err = d
-        .service()
-        .handle(Request::ExperimentStart {
-            config: Box::new(config),
-        })
-        .unwrap_err();
+    let err = refused(config);
     assert!(
         err.message.contains("schedule reaches complexity 0.6")
             && err.message.contains("limits.max_complexity"),
@@ -464,12 +459,7 @@ fn walks_and_experiments_above_the_complexity_cap_are_refused() {
     // Terrain is the simulated world's, and this daemon's floor is flat.
     let mut config = dyret::supervisor::ExperimentConfig::new("rough", 0.2, 64, 1);
     config.terrain = "rough:20".parse().unwrap();
-    let err = d
-        .service()
-        .handle(Request::ExperimentStart {
-            config: Box::new(config),
-        })
-        .unwrap_err();
+    let err = refused(config);
     assert!(err.message.contains("terrain rough:20"), "{}", err.message);
     // At the cap a walk runs.
     d.service()

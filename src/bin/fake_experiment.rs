@@ -44,9 +44,7 @@ fn main() -> anyhow::Result<()> {
     let args = FakeExperimentArgs::parse();
     let mut config = ExperimentConfig::new(&args.id, args.complexity, args.evaluations, args.seed);
     if let Some(text) = &args.complexity_schedule {
-        let (start, steps) = dyret::supervisor::parse_schedule(text)?;
-        config.complexity = start;
-        config.complexity_schedule = steps;
+        config.set_complexity_schedule(text)?;
     }
     let mut supervisor =
         Supervisor::open_or_create(&args.state_dir, config).context("opening the experiment")?;

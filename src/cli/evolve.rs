@@ -175,14 +175,6 @@ impl EvolveArgs {
             None => self.complexity.unwrap_or(0.0),
         }
     }
-
-    /// The complexity as the user gave it: `0.2`, or the schedule `0:0.1,512:0.3`.
-    pub fn complexity_text(&self) -> String {
-        match &self.complexity_schedule {
-            Some(s) => s.text(),
-            None => self.start_complexity().to_string(),
-        }
-    }
 }
 
 fn default_id(args: &EvolveArgs, prefix: &str) -> String {
@@ -382,19 +374,8 @@ fn print_view(v: &ExperimentView) {
     );
     println!(
         "settings:    complexity {}, population {}, seed {}{}, position source {}",
-        if c.complexity_schedule.is_empty() {
-            c.complexity.to_string()
-        } else {
-            dyret::supervisor::schedule::format_schedule(c.complexity, &c.complexity_schedule)
-        },
-        c.stages().map_or_else(
-            |e| format!("({e})"),
-            |stages| stages
-                .iter()
-                .map(|s| s.population.to_string())
-                .collect::<Vec<_>>()
-                .join(" → ")
-        ),
+        c.complexity_text(),
+        c.population_text().unwrap_or_else(|e| format!("({e})")),
         c.seed,
         if c.morphology { ", morphology" } else { "" },
         super::control::state_name(&c.position_source),
@@ -592,6 +573,7 @@ pub(super) fn run_socket(args: &EvolveArgs) -> anyhow::Result<()> {
         PositionArg::MotionCapture => PositionSource::MotionCapture,
     };
     let id = config.id.clone();
+    let complexity = config.complexity_text();
     // Subscribe first, so that no prompt of the experiment is missed.
     client.request(Request::Subscribe)?;
     let view = match client.request(Request::ExperimentStart {
@@ -604,7 +586,7 @@ pub(super) fn run_socket(args: &EvolveArgs) -> anyhow::Result<()> {
         "experiment {id} in {} (daemon at {}): complexity {}, {}/{} evaluations done",
         view.dir.display(),
         socket.display(),
-        args.complexity_text(),
+        complexity,
         view.evaluations,
         view.budget
     );

@@ -81,11 +81,8 @@ pub(super) fn run_sim(args: &EvolveArgs) -> anyhow::Result<()> {
     let sim = SimEvaluatorConfig::of(&config);
     let id = config.id.clone();
     let stages = config.stages()?;
-    let population = stages
-        .iter()
-        .map(|s| s.population.to_string())
-        .collect::<Vec<_>>()
-        .join(" → ");
+    let population = config.population_text()?;
+    let complexity = config.complexity_text();
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let mut supervisor = Supervisor::open_or_create(&args.out, config)
@@ -95,7 +92,7 @@ pub(super) fn run_sim(args: &EvolveArgs) -> anyhow::Result<()> {
     eprintln!(
         "experiment {id} in {}: complexity {}, population {population}, {}/{} evaluations done",
         supervisor.dir().display(),
-        args.complexity_text(),
+        complexity,
         view.evaluations,
         view.budget
     );

@@ -328,6 +328,25 @@ pub fn cells(experiments: &[ExperimentData]) -> Vec<Cell> {
     out
 }
 
+/// The statistics over `runs` of the population's hypervolume at every generation end up to
+/// `largest` that every one of them reached (a mean over fewer runs would jump).
+pub fn population_curve(runs: &[&ExperimentData], largest: u64) -> Vec<(u64, Stats)> {
+    let at: std::collections::BTreeSet<u64> = runs
+        .iter()
+        .flat_map(|e| e.population_hv.iter().map(|p| p.0))
+        .filter(|&a| a <= largest)
+        .collect();
+    at.into_iter()
+        .filter_map(|a| {
+            let vals: Vec<f64> = runs.iter().filter_map(|e| e.hypervolume_at(a)).collect();
+            if vals.len() < runs.len() {
+                return None;
+            }
+            Stats::of(&vals).map(|s| (a, s))
+        })
+        .collect()
+}
+
 /// The experiments of `complexity`, one per seed (its longest), by seed.
 pub fn runs_of(experiments: &[ExperimentData], complexity: f64) -> Vec<&ExperimentData> {
     let mut by_seed: BTreeMap<u64, &ExperimentData> = BTreeMap::new();

@@ -32,8 +32,8 @@ use std::path::{Path, PathBuf};
 
 use analysis::{analyse, p_text, BudgetAnalysis};
 use data::{
-    cells, experiment_dirs, is_paired, load_experiment, runs_of, variant_of, Cell, ExperimentData,
-    Stats,
+    cells, experiment_dirs, is_paired, load_experiment, population_curve, runs_of, variant_of,
+    Cell, ExperimentData, Stats,
 };
 use svg::{category, esc, ramp, Chart, Margins};
 
@@ -136,28 +136,13 @@ fn fig7(exps: &[ExperimentData], complexities: &[f64], largest: u64, range: (f64
     let mut y_max: f64 = 0.0;
     for &c in complexities {
         // One experiment per seed (its longest), at the generation ends every one reached.
-        let runs = runs_of(exps, c);
-        let at: Vec<u64> = runs
-            .iter()
-            .flat_map(|e| e.population_hv.iter().map(|p| p.0))
-            .filter(|&a| a <= largest)
-            .collect::<BTreeSet<_>>()
-            .into_iter()
-            .collect();
         let (mut xs, mut lo, mut hi, mut mean) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        for a in at {
-            let vals: Vec<f64> = runs.iter().filter_map(|e| e.hypervolume_at(a)).collect();
-            if vals.len() < runs.len() {
-                // Runs still short of this point: a mean over fewer runs would jump.
-                continue;
-            }
-            if let Some(s) = Stats::of(&vals) {
-                xs.push(a as f64);
-                mean.push(s.mean);
-                lo.push(s.mean - s.ci95);
-                hi.push(s.mean + s.ci95);
-                y_max = y_max.max(s.mean + s.ci95);
-            }
+        for (a, s) in population_curve(&runs_of(exps, c), largest) {
+            xs.push(a as f64);
+            mean.push(s.mean);
+            lo.push(s.mean - s.ci95);
+            hi.push(s.mean + s.ci95);
+            y_max = y_max.max(s.mean + s.ci95);
         }
         curves.push((c, xs, lo, hi, mean));
     }

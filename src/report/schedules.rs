@@ -6,13 +6,12 @@
 //! Schedules do not sit on a complexity axis, so they get their own section and figure; the
 //! report's figures and tables of fixed complexities are drawn from the fixed arms alone.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use super::data::{ExperimentData, Stats};
+use super::data::{population_curve, ExperimentData, Stats};
 use super::stats::{holm, kruskal_wallis, mann_whitney_u, Test};
 use super::svg::{category, esc, Chart};
-use crate::supervisor::schedule::format_schedule;
 
 /// One arm: a fixed complexity or a schedule, with its runs (one per seed, the longest).
 #[derive(Debug)]
@@ -34,7 +33,7 @@ pub fn arms(exps: &[ExperimentData]) -> Vec<Arm<'_>> {
         let key = if c.complexity_schedule.is_empty() {
             (0, (c.complexity * 1e9).round() as i64, String::new())
         } else {
-            (1, 0, format_schedule(c.complexity, &c.complexity_schedule))
+            (1, 0, c.complexity_text())
         };
         let slot = by_arm.entry(key).or_default().entry(c.seed).or_insert(e);
         if slot.kept.len() < e.kept.len() {
@@ -141,27 +140,11 @@ pub fn figure(arms: &[Arm<'_>], largest: u64) -> String {
     let mut curves = Vec::new();
     let mut y_max: f64 = 0.0;
     for arm in arms {
-        let at: BTreeSet<u64> = arm
-            .runs
-            .iter()
-            .flat_map(|e| e.population_hv.iter().map(|p| p.0))
-            .filter(|&a| a <= largest)
+        let pts: Vec<(f64, f64)> = population_curve(&arm.runs, largest)
+            .into_iter()
+            .map(|(a, s)| (a as f64, s.mean))
             .collect();
-        let mut pts = Vec::new();
-        for a in at {
-            let vals: Vec<f64> = arm
-                .runs
-                .iter()
-                .filter_map(|e| e.hypervolume_at(a))
-                .collect();
-            if vals.len() < arm.runs.len() {
-                continue;
-            }
-            if let Some(s) = Stats::of(&vals) {
-                pts.push((a as f64, s.mean));
-                y_max = y_max.max(s.mean);
-            }
-        }
+        y_max = pts.iter().map(|p| p.1).fold(y_max, f64::max);
         curves.push((arm, pts));
     }
     let mut chart = Chart::new(
@@ -254,15 +237,13 @@ pub fn csv(comparisons: &[BudgetComparison]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::supervisor::{parse_schedule, ExperimentConfig};
+    use crate::supervisor::ExperimentConfig;
 
     /// A finished run reaching hypervolume `hv` at budget 64.
     fn run(schedule: Option<&str>, complexity: f64, seed: u64, hv: f64) -> ExperimentData {
         let mut config = ExperimentConfig::new(format!("r{seed}"), complexity, 64, seed);
         if let Some(text) = schedule {
-            let (start, steps) = parse_schedule(text).unwrap();
-            config.complexity = start;
-            config.complexity_schedule = steps;
+            config.set_complexity_schedule(text).unwrap();
         }
         ExperimentData {
             dir: std::path::PathBuf::from(format!("r{seed}")),

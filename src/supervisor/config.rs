@@ -354,6 +354,36 @@ impl ExperimentConfig {
         }
     }
 
+    /// Sets the complexity and its schedule from `EVALUATIONS:COMPLEXITY,…` (first pair at 0).
+    ///
+    /// # Errors
+    /// The schedule does not parse ([`super::schedule::parse_schedule`]); `self` is unchanged.
+    pub fn set_complexity_schedule(&mut self, text: &str) -> Result<(), ScheduleError> {
+        let (start, steps) = super::schedule::parse_schedule(text)?;
+        self.complexity = start;
+        self.complexity_schedule = steps;
+        Ok(())
+    }
+
+    /// The complexity as a user writes it: `0.2`, or the schedule `0:0.1,512:0.3`.
+    pub fn complexity_text(&self) -> String {
+        if self.complexity_schedule.is_empty() {
+            self.complexity.to_string()
+        } else {
+            super::schedule::format_schedule(self.complexity, &self.complexity_schedule)
+        }
+    }
+
+    /// The population of each stage, `32` or `8 → 32 → 64`.
+    pub fn population_text(&self) -> Result<String, ConfigError> {
+        Ok(self
+            .stages()?
+            .iter()
+            .map(|s| s.population.to_string())
+            .collect::<Vec<_>>()
+            .join(" → "))
+    }
+
     /// The highest complexity the run reaches (what a safety cap is checked against).
     pub fn max_complexity(&self) -> f64 {
         self.complexity_schedule

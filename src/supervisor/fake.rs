@@ -150,3 +150,48 @@ impl Evaluator for ZdtEvaluator {
         Ok(())
     }
 }
+
+/// What a test of resuming needs: a new run of `config` under `root` crashed (as by
+/// [`JournalWriter::inject_crash`](super::journal::JournalWriter::inject_crash)) at journal
+/// write `after_writes` with `torn_bytes` of that line on disk, then resumed and run to its end
+/// on `robot` with the automatic operator retrying faults. Returns the finished run's summary
+/// and its supervisor.
+///
+/// # Panics
+/// If the run does not crash at the injected write, or the resumed run does not finish (test
+/// scaffolding: a panic is the test's failure).
+pub fn crash_then_resume(
+    root: &std::path::Path,
+    config: &super::ExperimentConfig,
+    after_writes: u64,
+    torn_bytes: usize,
+    robot: &mut ZdtEvaluator,
+) -> (super::Summary, super::Supervisor) {
+    use super::journal::JournalError;
+    use super::{
+        AutomaticOperator, Durability, OperatorAction, RunEnd, Supervisor, SupervisorError,
+    };
+    let mut operator = AutomaticOperator {
+        on_fault: OperatorAction::Retry,
+    };
+    let mut sup = Supervisor::create(root, config.clone()).expect("create the experiment");
+    sup.set_durability(Durability::ProcessCrash);
+    sup.journal_mut().inject_crash(after_writes, torn_bytes);
+    let err = sup
+        .run(&mut ZdtEvaluator::default(), &mut operator)
+        .expect_err("the injected crash");
+    assert!(
+        matches!(
+            err,
+            SupervisorError::Journal(JournalError::InjectedCrash(_))
+        ),
+        "crash at write {after_writes}: {err}"
+    );
+    drop(sup);
+    let mut sup = Supervisor::resume(&root.join(&config.id)).expect("resume");
+    sup.set_durability(Durability::ProcessCrash);
+    let RunEnd::Finished(summary) = sup.run(robot, &mut operator).expect("the resumed run") else {
+        panic!("crash at write {after_writes}: the resumed run did not finish")
+    };
+    (summary, sup)
+}

@@ -244,23 +244,13 @@ fn a_crash_at_every_journal_write_resumes_to_the_same_result() {
     assert!(writes > 50, "{writes}");
     for k in 0..writes {
         let root = tmp.path().join(format!("crash-{k}"));
-        let mut sup = Supervisor::create(&root, cfg.clone()).unwrap();
-        sup.set_durability(Durability::ProcessCrash);
-        sup.journal_mut().inject_crash(k, (k as usize * 37) % 300);
-        let err = sup
-            .run(&mut ZdtEvaluator::default(), &mut auto())
-            .unwrap_err();
-        assert!(matches!(
-            err,
-            SupervisorError::Journal(JournalError::InjectedCrash(_))
-        ));
-        drop(sup);
-        let mut sup = Supervisor::resume(&root.join("every")).unwrap();
-        sup.set_durability(Durability::ProcessCrash);
-        let RunEnd::Finished(s) = sup.run(&mut ZdtEvaluator::default(), &mut auto()).unwrap()
-        else {
-            panic!("crash at write {k}: did not finish")
-        };
+        let (s, sup) = super::fake::crash_then_resume(
+            &root,
+            &cfg,
+            k,
+            (k as usize * 37) % 300,
+            &mut ZdtEvaluator::default(),
+        );
         assert_eq!(bits(&s), bits(&reference_summary), "crash at write {k}");
         assert_eq!(
             sup.engine().to_json().unwrap(),
@@ -953,16 +943,13 @@ fn repeat_prone_operators_never_evaluate_a_genotype_twice_and_resume_exactly() {
     let writes = entries(&ref_dir).len() as u64 - 1;
     for k in (0..writes).step_by(3) {
         let root = tmp.path().join(format!("crash-{k}"));
-        let mut sup = Supervisor::create(&root, cfg.clone()).unwrap();
-        sup.set_durability(Durability::ProcessCrash);
-        sup.journal_mut().inject_crash(k, (k as usize * 53) % 200);
-        assert!(sup.run(&mut ZdtEvaluator::default(), &mut auto()).is_err());
-        drop(sup);
-        let mut sup = Supervisor::resume(&root.join("repeats")).unwrap();
-        let RunEnd::Finished(s) = sup.run(&mut ZdtEvaluator::default(), &mut auto()).unwrap()
-        else {
-            panic!("crash at write {k}: did not finish")
-        };
+        let (s, sup) = super::fake::crash_then_resume(
+            &root,
+            &cfg,
+            k,
+            (k as usize * 53) % 200,
+            &mut ZdtEvaluator::default(),
+        );
         assert_eq!(bits(&s), bits(&reference_summary), "crash at write {k}");
         assert_eq!(sup.engine().to_json().unwrap(), reference_engine);
         assert_eq!(sup.engine().redrawn(), redrawn, "crash at write {k}");
