@@ -5,6 +5,7 @@
 
 pub mod actuators;
 pub mod config;
+pub mod console;
 pub mod control;
 pub mod daemon;
 pub mod decode;

@@ -70,6 +70,8 @@ enum Command {
     Reboot(cli::control::SimpleArgs),
     /// Motion capture (OptiTrack Motive over NatNet): `watch` the live stream.
     Mocap(cli::mocap::MocapArgs),
+    /// The operator's console in a browser: live robot, prompts as buttons, e-stop, replay.
+    Console(cli::console::ConsoleArgs),
 }
 
 fn main() -> ExitCode {
@@ -127,5 +129,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Events(args) => cli::control::run_events(&args),
         Command::Reboot(args) => cli::control::run_reboot(&args),
         Command::Mocap(args) => cli::mocap::run(&args),
+        Command::Console(args) => cli::console::run_console(&args),
     }
 }

@@ -198,6 +198,18 @@ fn a_whole_experiment_of_64_evaluations_runs_through_the_daemon_and_the_socket()
         .filter(|l| l["event"] == "action" && l["stage"] == "result" && l["action"] == "continue")
         .count();
     assert_eq!(kept, 64);
+    // Every decision says it came from this terminal.
+    for l in lines
+        .iter()
+        .filter(|l| l["event"] == "action" && l["by"] == "operator")
+    {
+        assert!(
+            l["origin"]
+                .as_str()
+                .is_some_and(|o| o.starts_with("terminal ")),
+            "{l}"
+        );
+    }
     assert!(results >= 64);
     assert_eq!(lines.last().unwrap()["event"], "experiment_finished");
     for l in lines.iter().filter(|l| l["event"] == "evaluation_result") {
@@ -429,6 +441,7 @@ fn answer(c: &mut Client, action: OperatorAction) {
         action,
         distance_m: None,
         prompt: None,
+        origin: None,
     })
     .unwrap_or_else(|e| panic!("{action:?}: {e}"));
 }
@@ -453,7 +466,7 @@ fn a_scripted_operator_continues_retries_discards_and_aborts_then_the_experiment
         Err(ClientError::Api(e)) if e.kind == ErrorKind::InvalidArgument
     ));
     assert!(matches!(
-        c.request(Request::Operator { action: OperatorAction::Continue, distance_m: None, prompt: None }),
+        c.request(Request::Operator { action: OperatorAction::Continue, distance_m: None, prompt: None, origin: None }),
         Err(ClientError::Api(e)) if e.kind == ErrorKind::NotFound
     ));
     let Response::Experiment(v) = c
@@ -574,6 +587,7 @@ fn daemon_shutdown_aborts_the_experiment_and_a_restarted_daemon_resumes_it() {
                         action: OperatorAction::Continue,
                         distance_m: None,
                         prompt: Some(p.seq),
+                        origin: None,
                     })
                     .unwrap();
             }
@@ -602,6 +616,7 @@ fn daemon_shutdown_aborts_the_experiment_and_a_restarted_daemon_resumes_it() {
                             action,
                             distance_m: None,
                             prompt: Some(p.seq),
+                            origin: None,
                         })
                         .unwrap();
                     // Into the walk.
@@ -616,6 +631,7 @@ fn daemon_shutdown_aborts_the_experiment_and_a_restarted_daemon_resumes_it() {
                         action,
                         distance_m: None,
                         prompt: Some(p.seq),
+                        origin: None,
                     })
                     .unwrap();
             }

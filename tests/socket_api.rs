@@ -92,6 +92,7 @@ fn report() -> StatusReport {
         experiment: None,
         prompt: None,
         position: None,
+        requests: Default::default(),
     }
 }
 
@@ -946,13 +947,17 @@ impl Service for SupervisedService {
                 action,
                 distance_m,
                 prompt,
+                origin,
             } => {
                 let operator = self.operator.lock().unwrap().clone();
                 match operator {
-                    Some(o) => o.answer(action, distance_m, prompt).map(|()| Response::Ok {
-                        message: "answered".into(),
-                        tick: None,
-                    }),
+                    Some(o) => {
+                        o.answer(action, distance_m, prompt, origin)
+                            .map(|()| Response::Ok {
+                                message: "answered".into(),
+                                tick: None,
+                            })
+                    }
                     None => Err(ApiError::new(ErrorKind::NotFound, "no experiment")),
                 }
             }
@@ -1036,6 +1041,7 @@ fn a_scripted_operator_answers_a_real_experiment_over_the_socket() {
                         action: OperatorAction::Resume,
                         distance_m: None,
                         prompt: Some(p.seq),
+                        origin: None,
                     }),
                     Err(ClientError::Api(ApiError {
                         kind: ErrorKind::InvalidArgument,
@@ -1047,6 +1053,7 @@ fn a_scripted_operator_answers_a_real_experiment_over_the_socket() {
                         action,
                         distance_m: None,
                         prompt: Some(p.seq),
+                        origin: None,
                     })
                     .unwrap();
                 // The same answer again (a double press): refused, nothing else answered.
@@ -1055,6 +1062,7 @@ fn a_scripted_operator_answers_a_real_experiment_over_the_socket() {
                         action,
                         distance_m: None,
                         prompt: Some(p.seq),
+                        origin: None,
                     }),
                     Err(ClientError::Api(ApiError {
                         kind: ErrorKind::NotFound,
@@ -1063,6 +1071,8 @@ fn a_scripted_operator_answers_a_real_experiment_over_the_socket() {
                 ));
             }
             Event::ExperimentEnded { view, reason } => break (view, reason),
+            // Every answer is announced to the other clients.
+            Event::PromptAnswered { .. } => {}
             other => panic!("unexpected event {other:?}"),
         }
     };
@@ -1080,6 +1090,7 @@ fn a_scripted_operator_answers_a_real_experiment_over_the_socket() {
             action: OperatorAction::Continue,
             distance_m: None,
             prompt: None,
+            origin: None,
         }),
         Err(ClientError::Api(ApiError {
             kind: ErrorKind::NotFound,
@@ -1102,6 +1113,7 @@ fn a_scripted_operator_answers_a_real_experiment_over_the_socket() {
                         action: OperatorAction::Abort,
                         distance_m: None,
                         prompt: Some(p.seq),
+                        origin: None,
                     })
                     .unwrap();
             }
@@ -1110,6 +1122,7 @@ fn a_scripted_operator_answers_a_real_experiment_over_the_socket() {
                 assert_eq!(view.status, Status::Aborted);
                 break;
             }
+            Some(Event::PromptAnswered { .. }) => {}
             other => panic!("{other:?}"),
         }
     }

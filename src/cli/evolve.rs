@@ -665,6 +665,27 @@ pub(super) fn run_socket(args: &EvolveArgs) -> anyhow::Result<()> {
                 bar.println(format!("fault ({fault:?}): {detail}"));
                 None
             }
+            Some(Event::Action {
+                experiment,
+                by,
+                detail,
+                ..
+            }) if experiment == id && by != "operator" => {
+                // Automatic decisions (a policy retry, a cool-down) and maintenance outcomes.
+                bar.println(format!("{by}: {detail}"));
+                None
+            }
+            Some(Event::PromptAnswered {
+                seq,
+                action,
+                origin: Some(origin),
+            }) if origin != terminal_origin() => {
+                bar.println(format!(
+                    "prompt {seq} answered {} by {origin}",
+                    dyret::daemon::operator::action_name(action)
+                ));
+                None
+            }
             Some(Event::Warning { detail }) => {
                 bar.println(format!("warning: {detail}"));
                 None
@@ -699,6 +720,7 @@ pub(super) fn run_socket(args: &EvolveArgs) -> anyhow::Result<()> {
                 action,
                 distance_m,
                 prompt: Some(prompt.seq),
+                origin: Some(terminal_origin()),
             }) {
                 Ok(_) => break,
                 Err(ClientError::Api(e)) if e.kind == ErrorKind::InvalidArgument => {
@@ -713,6 +735,16 @@ pub(super) fn run_socket(args: &EvolveArgs) -> anyhow::Result<()> {
             }
         }
     }
+}
+
+/// This terminal as the journal names who answered: `terminal <user>@<host> pid <pid>`.
+fn terminal_origin() -> String {
+    let user = std::env::var("USER").unwrap_or_else(|_| "?".into());
+    let host = rustix::system::uname()
+        .nodename()
+        .to_string_lossy()
+        .into_owned();
+    format!("terminal {user}@{host} pid {}", std::process::id())
 }
 
 /// Prints the end of a daemon-run experiment as `--sim` does.

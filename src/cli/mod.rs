@@ -2,6 +2,7 @@
 
 pub mod calibrate;
 pub mod config;
+pub mod console;
 pub mod control;
 pub mod daemon;
 pub mod decode;

@@ -43,7 +43,8 @@ impl ScheduleArg {
         s
     }
 
-    /// As written: `0:0.1,512:0.3,2048:0.6`.
+    /// As written: `0:0.1,512:0.3,2048:0.6` (the grid's arms; a robot build has no grid).
+    #[cfg_attr(not(feature = "sim"), allow(dead_code))]
     pub fn text(&self) -> String {
         dyret::supervisor::schedule::format_schedule(self.start, &self.steps)
     }

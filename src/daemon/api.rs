@@ -25,6 +25,9 @@ use crate::supervisor::{ExperimentConfig, ExperimentView, OperatorAction};
 /// with [`ErrorKind::Oversized`] and skipped up to the next newline.
 pub const MAX_REQUEST_BYTES: usize = 64 * 1024;
 
+/// Longest `origin` of an operator answer, characters.
+pub const MAX_ORIGIN_CHARS: usize = 120;
+
 /// One line from a client.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClientMessage {
@@ -93,6 +96,10 @@ pub enum Request {
         /// sends it; without it the answer goes to whichever prompt is pending.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         prompt: Option<u64>,
+        /// Who answers, for the journal: `terminal`, `console <client>`, … (at most
+        /// [`MAX_ORIGIN_CHARS`] characters; absent: not said).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        origin: Option<String>,
     },
     /// Reboot every servo that reports a hardware alert (a Dynamixel servo turns its torque off
     /// on an alert and only a Reboot clears it), then re-apply the start-up settings. Torque
@@ -325,6 +332,11 @@ pub struct StatusReport {
     /// Where the trunk is, by the position source (simulator ground truth, motion capture).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub position: Option<PositionStatus>,
+    /// Request lines the control socket has read since start-up, by command (`status`,
+    /// `estop`, …) or, for a line that was refused, by error (`malformed`, `oversized`,
+    /// `unknown_command`, `invalid_argument`).
+    #[serde(default)]
+    pub requests: std::collections::BTreeMap<String, u64>,
 }
 
 /// The position source's view of the trunk, in the status.
@@ -487,6 +499,30 @@ pub enum Event {
     },
     /// The running experiment waits for the operator.
     Prompt(Prompt),
+    /// A prompt was answered (by any client): the others stop showing it.
+    PromptAnswered {
+        /// Its [`Prompt::seq`].
+        seq: u64,
+        /// The answer.
+        action: OperatorAction,
+        /// Who answered (the request's `origin`), if said.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        origin: Option<String>,
+    },
+    /// The running experiment journaled a decision: the operator's or the retry policy's
+    /// (an automatic retry or cool-down), or the outcome of a maintenance action.
+    Action {
+        /// The experiment.
+        experiment: String,
+        /// The candidate concerned.
+        candidate: u64,
+        /// What was decided.
+        action: OperatorAction,
+        /// `operator` or `policy` (automatic), or `maintenance` for an outcome.
+        by: String,
+        /// For people: what happened.
+        detail: String,
+    },
     /// An evaluation was journaled.
     Evaluation {
         /// The experiment.
@@ -524,6 +560,9 @@ pub trait Service: Send + Sync + 'static {
     fn handle(&self, request: Request) -> Result<Response, ApiError>;
     /// A receiver of every [`Event`] from now on.
     fn subscribe(&self) -> tokio::sync::broadcast::Receiver<Event>;
+    /// Counts one request line the server read, by its command or its error's kind (see
+    /// [`StatusReport::requests`]). The default counts nothing.
+    fn count_request(&self, _class: &str) {}
 }
 
 #[cfg(test)]
@@ -553,6 +592,7 @@ mod tests {
                 action: OperatorAction::Retry,
                 distance_m: None,
                 prompt: None,
+                origin: None,
             }
         );
         let m: ClientMessage =
@@ -563,6 +603,7 @@ mod tests {
                 action: OperatorAction::Continue,
                 distance_m: None,
                 prompt: Some(12),
+                origin: None,
             }
         );
         let m: ClientMessage =

@@ -19,7 +19,7 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 
 use tokio::sync::broadcast;
 
-use super::api::{ApiError, ErrorKind, Event, Prompt, PromptKind, StartOffset};
+use super::api::{ApiError, ErrorKind, Event, Prompt, PromptKind, StartOffset, MAX_ORIGIN_CHARS};
 use crate::supervisor::sample::BodyPose;
 use crate::supervisor::{Context, Operator, OperatorAction, Verdict};
 
@@ -56,6 +56,8 @@ struct State {
     /// The last prompt's [`Prompt::seq`].
     last_seq: u64,
     answer: Option<(OperatorAction, Option<f64>)>,
+    /// Who gave the last answer (the request's `origin`).
+    answered_by: Option<String>,
     cancelled: bool,
     /// The experiment's first start pose (motion capture), the reference of the later ones.
     reference: Option<BodyPose>,
@@ -126,17 +128,28 @@ impl SocketOperator {
         self.lock().pending.clone()
     }
 
-    /// Answers the pending prompt.
+    /// Answers the pending prompt, on behalf of `origin` (journaled with the decision), and
+    /// publishes [`Event::PromptAnswered`].
     ///
     /// # Errors
     /// `not_found` if no prompt is pending; `invalid_argument` for an action the prompt does
-    /// not offer, or a missing or non-finite distance where one is wanted.
+    /// not offer, a missing or non-finite distance where one is wanted, or an origin longer
+    /// than [`MAX_ORIGIN_CHARS`] characters or with control characters.
     pub fn answer(
         &self,
         action: OperatorAction,
         distance_m: Option<f64>,
         seq: Option<u64>,
+        origin: Option<String>,
     ) -> Result<(), ApiError> {
+        if let Some(o) = &origin {
+            if o.chars().count() > MAX_ORIGIN_CHARS || o.chars().any(char::is_control) {
+                return Err(ApiError::new(
+                    ErrorKind::InvalidArgument,
+                    format!("origin: at most {MAX_ORIGIN_CHARS} characters, no control characters"),
+                ));
+            }
+        }
         let mut state = self.lock();
         let Some(prompt) = &state.pending else {
             return Err(ApiError::new(
@@ -197,10 +210,23 @@ impl SocketOperator {
         } else {
             distance_m.filter(|d| d.is_finite())
         };
+        let seq = prompt.seq;
         state.pending = None;
         state.answer = Some((action, distance_m));
+        state.answered_by.clone_from(&origin);
         self.shared.changed.notify_all();
+        drop(state);
+        let _ = self.events.send(Event::PromptAnswered {
+            seq,
+            action,
+            origin,
+        });
         Ok(())
+    }
+
+    /// Who gave the last answer, if it said.
+    pub fn answered_by(&self) -> Option<String> {
+        self.lock().answered_by.clone()
     }
 
     /// Ends every wait with `Abort` (now and for every later prompt): the daemon is shutting
@@ -226,6 +252,7 @@ impl SocketOperator {
         state.last_seq += 1;
         prompt.seq = state.last_seq;
         state.answer = None;
+        state.answered_by = None;
         state.pending = Some(prompt.clone());
         // No subscriber is fine: `status` shows the prompt too.
         let _ = self.events.send(Event::Prompt(prompt));
@@ -264,6 +291,10 @@ impl SocketOperator {
 }
 
 impl Operator for SocketOperator {
+    fn answered_by(&self) -> Option<String> {
+        SocketOperator::answered_by(self)
+    }
+
     fn await_reset(&mut self, ctx: &Context) -> OperatorAction {
         let message = format!(
             "Reset the robot to the start pose for candidate {} (generation {}, {}/{} \
@@ -408,7 +439,7 @@ mod tests {
     fn answer_without_prompt_is_not_found() {
         let (tx, _rx) = broadcast::channel(8);
         let op = SocketOperator::new(tx);
-        let e = op.answer(A::Continue, None, None).unwrap_err();
+        let e = op.answer(A::Continue, None, None, None).unwrap_err();
         assert_eq!(e.kind, ErrorKind::NotFound);
         assert!(op.pending().is_none());
     }
@@ -417,7 +448,7 @@ mod tests {
     fn a_late_answer_to_an_answered_prompt_does_not_answer_the_next() {
         let (op, t) = supervised(|s, c| [s.await_reset(c), s.await_reset(c)]);
         let first = wait_pending(&op);
-        op.answer(A::Continue, None, Some(first.seq)).unwrap();
+        op.answer(A::Continue, None, Some(first.seq), None).unwrap();
         let second = loop {
             let p = wait_pending(&op);
             if p.seq != first.seq {
@@ -426,11 +457,13 @@ mod tests {
         };
         assert!(second.seq > first.seq, "{} then {}", first.seq, second.seq);
         // The operator's second "continue" for the first prompt arrives late.
-        let e = op.answer(A::Continue, None, Some(first.seq)).unwrap_err();
+        let e = op
+            .answer(A::Continue, None, Some(first.seq), None)
+            .unwrap_err();
         assert_eq!(e.kind, ErrorKind::NotFound);
         assert!(e.message.contains("no longer pending"), "{}", e.message);
         assert_eq!(op.pending().map(|p| p.seq), Some(second.seq));
-        op.answer(A::Abort, None, Some(second.seq)).unwrap();
+        op.answer(A::Abort, None, Some(second.seq), None).unwrap();
         assert_eq!(t.join().unwrap(), [A::Continue, A::Abort]);
     }
 
@@ -456,19 +489,26 @@ mod tests {
             );
             assert!(!p.wants_distance);
             // Resume makes no sense at a reset prompt.
-            let e = op.answer(A::Resume, None, None).unwrap_err();
+            let e = op.answer(A::Resume, None, None, None).unwrap_err();
             assert_eq!(e.kind, ErrorKind::InvalidArgument);
-            op.answer(action, None, None).unwrap();
+            op.answer(action, None, None, None).unwrap();
             // Answered once only.
             if op.pending().is_none() {
                 assert_eq!(
-                    op.answer(action, None, None).unwrap_err().kind,
+                    op.answer(action, None, None, None).unwrap_err().kind,
                     ErrorKind::NotFound
                 );
             }
             match rx.try_recv() {
                 Ok(Event::Prompt(e)) => assert_eq!(e, p),
                 other => panic!("expected a prompt event, got {other:?}"),
+            }
+            // Then the answer, for the other clients.
+            match rx.try_recv() {
+                Ok(Event::PromptAnswered { seq, action: a, .. }) => {
+                    assert_eq!((seq, a), (p.seq, action));
+                }
+                other => panic!("expected prompt_answered, got {other:?}"),
             }
         }
         assert_eq!(
@@ -483,22 +523,22 @@ mod tests {
         let p = wait_pending(&op);
         assert!(p.wants_distance);
         assert_eq!(
-            op.answer(A::Continue, None, None).unwrap_err().kind,
+            op.answer(A::Continue, None, None, None).unwrap_err().kind,
             ErrorKind::InvalidArgument
         );
         assert_eq!(
-            op.answer(A::Continue, Some(f64::NAN), None)
+            op.answer(A::Continue, Some(f64::NAN), None, None)
                 .unwrap_err()
                 .kind,
             ErrorKind::InvalidArgument
         );
         assert_eq!(
-            op.answer(A::Retry, Some(1.0), None).unwrap_err().kind,
+            op.answer(A::Retry, Some(1.0), None, None).unwrap_err().kind,
             ErrorKind::InvalidArgument
         );
-        op.answer(A::Continue, Some(1.25), None).unwrap();
+        op.answer(A::Continue, Some(1.25), None, None).unwrap();
         wait_pending(&op);
-        op.answer(A::Discard, None, None).unwrap();
+        op.answer(A::Discard, None, None, None).unwrap();
         assert_eq!(t.join().unwrap(), (Some(1.25), None));
     }
 
@@ -508,10 +548,10 @@ mod tests {
         let p = wait_pending(&op);
         assert_eq!(p.kind, PromptKind::Paused);
         assert_eq!(
-            op.answer(A::Retry, None, None).unwrap_err().kind,
+            op.answer(A::Retry, None, None, None).unwrap_err().kind,
             ErrorKind::InvalidArgument
         );
-        op.answer(A::Resume, None, None).unwrap();
+        op.answer(A::Resume, None, None, None).unwrap();
         assert_eq!(t.join().unwrap(), A::Resume);
     }
 
@@ -524,7 +564,7 @@ mod tests {
         assert!(op.is_cancelled());
         assert!(op.pending().is_none());
         assert_eq!(
-            op.answer(A::Continue, None, None).unwrap_err().kind,
+            op.answer(A::Continue, None, None, None).unwrap_err().kind,
             ErrorKind::NotFound
         );
     }

@@ -106,6 +106,7 @@ fn initial_status(backend: &str, rate_hz: u32) -> StatusReport {
         experiment: None,
         prompt: None,
         position: None,
+        requests: std::collections::BTreeMap::new(),
     }
 }
 

@@ -25,7 +25,7 @@ use super::evaluator::DaemonEvaluator;
 use super::operator::{action_name, SocketOperator};
 use crate::gait::{Complexity, Gait};
 use crate::position::PositionSourceKind;
-use crate::supervisor::journal::Stage;
+use crate::supervisor::journal::{Decider, Stage};
 use crate::supervisor::{
     list_experiments, show_experiment, Entry, ExperimentConfig, ExperimentView, OperatorAction,
     PositionSource, RunEnd, Supervisor, SupervisorError,
@@ -75,6 +75,8 @@ pub struct DaemonService {
     experiments: Arc<Experiments>,
     /// `[limits] max_complexity`: walks and experiments above it are refused.
     max_complexity: f64,
+    /// Request lines read by the control socket, by class (see `StatusReport::requests`).
+    requests: Arc<Mutex<std::collections::BTreeMap<String, u64>>>,
 }
 
 impl DaemonService {
@@ -90,6 +92,7 @@ impl DaemonService {
             events,
             experiments: Arc::default(),
             max_complexity: 1.0,
+            requests: Arc::default(),
         }
     }
 
@@ -399,6 +402,7 @@ impl Service for DaemonService {
                     .map_err(|_| ApiError::new(ErrorKind::Failed, "status unavailable"))?
                     .clone();
                 let mut s = s;
+                s.requests = self.requests.lock().map(|r| r.clone()).unwrap_or_default();
                 if let Some(r) = self.experiments.lock().as_ref() {
                     if !r.ended.load(Ordering::SeqCst) {
                         s.experiment = r.view.lock().ok().map(|v| v.clone());
@@ -492,6 +496,7 @@ impl Service for DaemonService {
                 action,
                 distance_m,
                 prompt,
+                origin,
             } => {
                 let operator = self
                     .experiments
@@ -505,7 +510,7 @@ impl Service for DaemonService {
                         "no experiment is running",
                     ));
                 };
-                operator.answer(action, distance_m, prompt)?;
+                operator.answer(action, distance_m, prompt, origin)?;
                 Ok(Response::Ok {
                     message: format!("answered {}", action_name(action)),
                     tick: None,
@@ -516,6 +521,68 @@ impl Service for DaemonService {
 
     fn subscribe(&self) -> tokio::sync::broadcast::Receiver<Event> {
         self.events.subscribe()
+    }
+
+    fn count_request(&self, class: &str) {
+        if let Ok(mut counts) = self.requests.lock() {
+            *counts.entry(class.to_string()).or_default() += 1;
+        }
+    }
+}
+
+/// The [`Event::Action`] for a journaled decision or maintenance outcome, if `entry` is one.
+fn action_event(entry: &Entry, experiment: &str) -> Option<Event> {
+    let stage_name = |stage: &Stage| {
+        serde_json::to_value(stage)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_owned))
+            .unwrap_or_default()
+    };
+    match entry {
+        Entry::Action {
+            id,
+            stage,
+            action,
+            by,
+            origin,
+            ..
+        } => {
+            let by = match by {
+                Decider::Operator => "operator",
+                Decider::Policy => "policy",
+            };
+            let from = origin
+                .as_ref()
+                .map(|o| format!(" (from {o})"))
+                .unwrap_or_default();
+            let what = if by == "policy" {
+                "automatically"
+            } else {
+                "by the operator"
+            };
+            Some(Event::Action {
+                experiment: experiment.to_string(),
+                candidate: *id,
+                action: *action,
+                by: by.to_string(),
+                detail: format!(
+                    "candidate {id}: {} at {} {what}{from}",
+                    action_name(*action),
+                    stage_name(stage)
+                ),
+            })
+        }
+        Entry::Maintenance { id, action, error } => Some(Event::Action {
+            experiment: experiment.to_string(),
+            candidate: *id,
+            action: *action,
+            by: "maintenance".to_string(),
+            detail: match error {
+                None => format!("{} done", action_name(*action)),
+                Some(e) => format!("{} failed: {e}", action_name(*action)),
+            },
+        }),
+        _ => None,
     }
 }
 
@@ -569,6 +636,9 @@ fn observer(
             } => Some(format!("candidate {id} faulted: {fault}")),
             _ => None,
         };
+        if let Some(action) = action_event(entry, &v.id) {
+            let _ = events.send(action);
+        }
         if let Some(detail) = detail {
             let _ = events.send(Event::Evaluation {
                 experiment: v.id.clone(),
@@ -579,4 +649,69 @@ fn observer(
             });
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn journaled_decisions_become_action_events_saying_who() {
+        let policy = Entry::Action {
+            id: 4,
+            stage: Stage::Fault,
+            action: OperatorAction::Retry,
+            by: Decider::Policy,
+            new_id: None,
+            origin: None,
+        };
+        let Some(Event::Action {
+            by,
+            detail,
+            candidate,
+            ..
+        }) = action_event(&policy, "e")
+        else {
+            panic!("no event");
+        };
+        assert_eq!((by.as_str(), candidate), ("policy", 4));
+        assert_eq!(detail, "candidate 4: retry at fault automatically");
+        let operator = Entry::Action {
+            id: 5,
+            stage: Stage::Result,
+            action: OperatorAction::Continue,
+            by: Decider::Operator,
+            new_id: None,
+            origin: Some("console client-2 phone from 10.0.0.7".into()),
+        };
+        let Some(Event::Action { by, detail, .. }) = action_event(&operator, "e") else {
+            panic!("no event");
+        };
+        assert_eq!(by, "operator");
+        assert!(
+            detail.ends_with("by the operator (from console client-2 phone from 10.0.0.7)"),
+            "{detail}"
+        );
+        let cooled = Entry::Maintenance {
+            id: 5,
+            action: OperatorAction::CoolDown,
+            error: None,
+        };
+        let Some(Event::Action { by, detail, .. }) = action_event(&cooled, "e") else {
+            panic!("no event");
+        };
+        assert_eq!(
+            (by.as_str(), detail.as_str()),
+            ("maintenance", "cool_down done")
+        );
+        assert!(action_event(
+            &Entry::EvaluationStarted {
+                attempt: 1,
+                id: 1,
+                reset_by: None
+            },
+            "e"
+        )
+        .is_none());
+    }
 }

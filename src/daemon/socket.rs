@@ -338,6 +338,7 @@ async fn read_loop<R: AsyncRead + Unpin>(
         let line = match lines.next().await {
             Ok(Line::Complete(line)) => line,
             Ok(Line::Oversized) => {
+                service.count_request("oversized");
                 let error = ApiError::new(
                     ErrorKind::Oversized,
                     format!("request longer than {MAX_REQUEST_BYTES} bytes; skipped"),
@@ -349,7 +350,12 @@ async fn read_loop<R: AsyncRead + Unpin>(
             }
             Ok(Line::Eof) | Err(_) => return,
         };
-        let answer = match classify(&line) {
+        let classified = classify(&line);
+        service.count_request(match &classified {
+            Ok(m) => command_name(&m.request),
+            Err((_, e)) => error_kind_name(e.kind),
+        });
+        let answer = match classified {
             Err((id, error)) => ServerMessage::Error { id, error },
             Ok(ClientMessage {
                 id,
@@ -406,6 +412,38 @@ async fn forward_events(mut rx: broadcast::Receiver<Event>, outbox: Outbox) {
         if !outbox.push(&ServerMessage::Event { event }) {
             return;
         }
+    }
+}
+
+/// A request's `cmd` as written on the wire.
+pub fn command_name(request: &super::api::Request) -> &'static str {
+    use super::api::Request as R;
+    match request {
+        R::Status => "status",
+        R::Torque { .. } => "torque",
+        R::Rest => "rest",
+        R::Estop => "estop",
+        R::Walk { .. } => "walk",
+        R::Stop => "stop",
+        R::Subscribe => "subscribe",
+        R::ExperimentStart { .. } => "experiment_start",
+        R::Experiments => "experiments",
+        R::Experiment { .. } => "experiment",
+        R::Operator { .. } => "operator",
+        R::RebootServos => "reboot_servos",
+    }
+}
+
+/// An error kind as written on the wire.
+pub fn error_kind_name(kind: ErrorKind) -> &'static str {
+    match kind {
+        ErrorKind::Malformed => "malformed",
+        ErrorKind::Oversized => "oversized",
+        ErrorKind::UnknownCommand => "unknown_command",
+        ErrorKind::InvalidArgument => "invalid_argument",
+        ErrorKind::NotAllowed => "not_allowed",
+        ErrorKind::NotFound => "not_found",
+        ErrorKind::Failed => "failed",
     }
 }
 
@@ -545,6 +583,7 @@ mod tests {
                 action: OperatorAction::Continue,
                 distance_m: None,
                 prompt: Some(3),
+                origin: None,
             },
             Request::RebootServos,
         ];
@@ -558,6 +597,7 @@ mod tests {
             .unwrap();
             let value: Value = serde_json::from_str(&text).unwrap();
             assert_eq!(value["cmd"], *name);
+            assert_eq!(command_name(&request), *name);
             assert_eq!(classify(text.as_bytes()).unwrap().request, request);
         }
     }

@@ -372,6 +372,10 @@ pub enum Entry {
         attempt: u64,
         /// The candidate.
         id: u64,
+        /// Who confirmed the reset that started it, where the operator said (`terminal …`,
+        /// `console …`); absent otherwise.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        reset_by: Option<String>,
     },
     /// An attempt ran to the end and was scored; a decision follows.
     EvaluationResult(EvaluationRecord),
@@ -400,6 +404,10 @@ pub enum Entry {
         by: Decider,
         /// For a discard: the id the same genotype is re-issued under.
         new_id: Option<u64>,
+        /// Where the operator's answer came from, where it said (`terminal …`, `console …`);
+        /// absent for the policy and for operators that do not say.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        origin: Option<String>,
     },
     /// The outcome of a maintenance action (cool down, restart servos, re-home actuators).
     Maintenance {
@@ -686,7 +694,11 @@ mod tests {
     use super::*;
 
     fn entry(i: u64) -> Entry {
-        Entry::EvaluationStarted { attempt: i, id: i }
+        Entry::EvaluationStarted {
+            attempt: i,
+            id: i,
+            reset_by: None,
+        }
     }
 
     #[test]

@@ -172,6 +172,11 @@ pub trait Operator {
     fn distance_walked_m(&mut self, _ctx: &Context) -> Option<f64> {
         None
     }
+    /// Who gave the last answer (a terminal, a console client), journaled with it; `None`
+    /// when the operator does not say.
+    fn answered_by(&self) -> Option<String> {
+        None
+    }
 }
 
 /// The operator of simulated runs: confirms every reset, keeps every result, and answers a

@@ -66,6 +66,8 @@ pub struct Supervisor {
     resumed: Option<u64>,
     /// Told about every journaled line (see [`Supervisor::set_observer`]).
     observer: Option<Observer>,
+    /// Who gave the operator's last answer ([`Operator::answered_by`]), journaled with it.
+    answered_by: Option<String>,
 }
 
 impl std::fmt::Debug for Supervisor {
@@ -148,6 +150,7 @@ impl Supervisor {
             state,
             resumed: None,
             observer: None,
+            answered_by: None,
         })
     }
 
@@ -178,6 +181,7 @@ impl Supervisor {
             state,
             resumed: Some(torn),
             observer: None,
+            answered_by: None,
         })
     }
 
@@ -316,6 +320,7 @@ impl Supervisor {
         loop {
             if self.state.status == Status::Paused {
                 let action = operator.paused(&self.context());
+                self.answered_by = operator.answered_by();
                 match action {
                     OperatorAction::Resume | OperatorAction::Continue => {
                         self.log(self.action(Stage::Paused, OperatorAction::Resume))?;
@@ -381,6 +386,7 @@ impl Supervisor {
             }
             let t = Instant::now();
             let action = operator.await_reset(&self.context());
+            self.answered_by = operator.answered_by();
             timings.reset_wait_s = t.elapsed().as_secs_f64();
             match action {
                 OperatorAction::Continue | OperatorAction::Resume => {}
@@ -409,6 +415,7 @@ impl Supervisor {
             self.log(Entry::EvaluationStarted {
                 attempt,
                 id: candidate.id,
+                reset_by: self.answered_by.clone(),
             })?;
             prepared = false;
             let t = Instant::now();
@@ -447,6 +454,15 @@ impl Supervisor {
             action,
             by,
             new_id: None,
+            origin: self.origin_of(by),
+        }
+    }
+
+    /// The last answer's origin for an operator's decision.
+    fn origin_of(&self, by: Decider) -> Option<String> {
+        match by {
+            Decider::Operator => self.answered_by.clone(),
+            Decider::Policy => None,
         }
     }
 
@@ -470,6 +486,7 @@ impl Supervisor {
             action: OperatorAction::Discard,
             by,
             new_id,
+            origin: self.origin_of(by),
         })
     }
 
@@ -525,6 +542,7 @@ impl Supervisor {
             Pending::Result(rec) => operator.after_evaluation(&ctx, Verdict::Evaluated(rec)),
             Pending::Fault(f) => operator.after_evaluation(&ctx, Verdict::Fault(f)),
         };
+        self.answered_by = operator.answered_by();
         match action {
             OperatorAction::Continue | OperatorAction::Resume | OperatorAction::Retry => {
                 let action = if action == OperatorAction::Retry {

@@ -247,7 +247,7 @@ impl RunState {
                 }
                 self.widenings_logged = *stage;
             }
-            Entry::EvaluationStarted { attempt, id } => {
+            Entry::EvaluationStarted { attempt, id, .. } => {
                 self.expect_front(*id)?;
                 if self.pending.is_some() || self.open_attempt.is_some() {
                     return Err("an attempt started while another was undecided".into());
@@ -295,6 +295,7 @@ impl RunState {
                 action,
                 by,
                 new_id,
+                ..
             } => {
                 self.expect_front(*id)?;
                 self.apply_action(*id, *stage, *action, *by, *new_id)?;

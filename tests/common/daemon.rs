@@ -53,6 +53,7 @@ pub fn drive(
                         action,
                         distance_m,
                         prompt: Some(p.seq),
+                        origin: Some("test script".into()),
                     })
                     .unwrap_or_else(|e| panic!("answering {p:?} with {action:?}: {e}"));
             }

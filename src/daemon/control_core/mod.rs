@@ -953,6 +953,7 @@ impl ControlCore {
                 untracked_ms: finite_ms(f.untracked_s),
                 mocap: None,
             }),
+            requests: std::collections::BTreeMap::new(),
         }
     }
 
