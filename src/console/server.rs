@@ -330,12 +330,9 @@ struct EstopBody {
     clicked_at_unix_ms: Option<f64>,
 }
 
-async fn estop(
-    State(state): State<AppState>,
-    headers: HeaderMap,
-    raw: axum::body::Bytes,
-) -> HttpResponse {
-    // No body, or a JSON one: an e-stop must never fail on its decoration.
+async fn estop(State(state): State<AppState>, raw: axum::body::Bytes) -> HttpResponse {
+    // No body (curl), or the page's JSON object; anything else is malformed and refused like
+    // every other bad request (the page always sends a valid one).
     let parsed: EstopBody = if raw.is_empty() {
         EstopBody::default()
     } else {
@@ -356,7 +353,6 @@ async fn estop(
             Err(e) => return error(StatusCode::BAD_REQUEST, "malformed", e.to_string()),
         }
     };
-    let _ = headers;
     match forward(&state, Request::Estop).await {
         Ok(Response::Ok { message, tick }) => {
             let received = std::time::SystemTime::now()
