@@ -187,15 +187,21 @@ async fn an_experiment_by_clicking_the_estop_and_a_replay_in_chromium() {
                     let shot = c.screenshot().await.expect("screenshot");
                     save_png(&screenshot_dir(&stack), "console-live.png", &shot);
                 }
-                let button = c
+                // The page may redraw the prompt between finding and clicking (a status push):
+                // then look again.
+                let clicked = match c
                     .find(Locator::Css(
                         r#"#prompt-actions button[data-action="continue"]"#,
                     ))
                     .await
-                    .expect("a Continue button");
-                button.click().await.expect("click Continue");
-                last_seq = seq;
-                answered += 1;
+                {
+                    Ok(button) => button.click().await.is_ok(),
+                    Err(_) => false,
+                };
+                if clicked {
+                    last_seq = seq;
+                    answered += 1;
+                }
             }
             _ => tokio::time::sleep(Duration::from_millis(50)).await,
         }

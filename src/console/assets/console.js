@@ -12,6 +12,8 @@ const token = sessionStorage.getItem('dyret-token');
 let client = null;        // this page's number, from the server's welcome
 let prompt = null;        // the pending prompt
 let answering = null;     // the seq being answered (buttons disabled meanwhile)
+let highestSeq = 0;       // prompts are numbered upwards: an older one is never shown again
+const answered = new Set(); // prompts known to be answered (here or elsewhere)
 let experimentId = null;  // the running (or last) experiment
 let lastEvaluations = -1;
 const replay = new Replay($('replay-canvas'), {
@@ -102,8 +104,10 @@ function renderStatus(s) {
     return tr;
   }));
   // The prompt: the status is authoritative (a prompt pending when this page opened).
-  if (s.prompt) { if (!prompt || prompt.seq !== s.prompt.seq) showPrompt(s.prompt); else if (s.prompt.start_offset) showOffset(s.prompt); }
-  else if (prompt && answering === null) hidePrompt('');
+  // A status polled just before an answer still carries the answered prompt: skip it.
+  const fresh = s.prompt && !answered.has(s.prompt.seq) && s.prompt.seq >= highestSeq;
+  if (fresh) { if (!prompt || prompt.seq !== s.prompt.seq) showPrompt(s.prompt); else if (s.prompt.start_offset) showOffset(s.prompt); }
+  else if (!s.prompt && prompt && answering === null) hidePrompt('');
   const e = s.experiment;
   if (e) {
     if (experimentId !== e.id) { experimentId = e.id; refreshExperiments(); }
@@ -123,6 +127,8 @@ function showOffset(p) {
 }
 
 function showPrompt(p) {
+  if (answered.has(p.seq) || p.seq < highestSeq) return;
+  highestSeq = p.seq;
   prompt = p;
   answering = null;
   $('prompt-panel').classList.remove('hidden');
@@ -162,6 +168,7 @@ async function answer(seq, action) {
   }
   const r = await api('/api/operator', body);
   if (r.ok) {
+    answered.add(seq);
     if (prompt && prompt.seq === seq) hidePrompt('');
   } else {
     $('prompt-note').textContent = r.data?.message ?? `refused (${r.status})`;
@@ -185,6 +192,7 @@ function onEvent(e) {
   switch (e.event) {
     case 'prompt': showPrompt(e); break;
     case 'prompt_answered':
+      answered.add(e.seq);
       logLine(`prompt ${e.seq} answered ${e.action}${e.origin ? ' by ' + e.origin : ''}`, 'action');
       if (prompt && prompt.seq === e.seq) hidePrompt('');
       break;
