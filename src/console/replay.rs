@@ -345,10 +345,7 @@ pub fn evaluations(dir: &Path) -> Result<Vec<HistoryLine>, ReplayError> {
                 format!(
                     "{} at {} by {}{}",
                     crate::daemon::operator::action_name(action),
-                    serde_json::to_value(stage)
-                        .ok()
-                        .and_then(|v| v.as_str().map(str::to_owned))
-                        .unwrap_or_default(),
+                    stage.name(),
                     match by {
                         crate::supervisor::journal::Decider::Operator => "the operator",
                         crate::supervisor::journal::Decider::Policy => "the retry policy",

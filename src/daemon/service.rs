@@ -532,12 +532,6 @@ impl Service for DaemonService {
 
 /// The [`Event::Action`] for a journaled decision or maintenance outcome, if `entry` is one.
 fn action_event(entry: &Entry, experiment: &str) -> Option<Event> {
-    let stage_name = |stage: &Stage| {
-        serde_json::to_value(stage)
-            .ok()
-            .and_then(|v| v.as_str().map(str::to_owned))
-            .unwrap_or_default()
-    };
     match entry {
         Entry::Action {
             id,
@@ -568,7 +562,7 @@ fn action_event(entry: &Entry, experiment: &str) -> Option<Event> {
                 detail: format!(
                     "candidate {id}: {} at {} {what}{from}",
                     action_name(*action),
-                    stage_name(stage)
+                    stage.name()
                 ),
             })
         }

@@ -308,6 +308,20 @@ pub enum Stage {
     Paused,
 }
 
+impl Stage {
+    /// As written in the journal (`reset`, `result`, …).
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Prepare => "prepare",
+            Stage::Reset => "reset",
+            Stage::Evaluate => "evaluate",
+            Stage::Result => "result",
+            Stage::Fault => "fault",
+            Stage::Paused => "paused",
+        }
+    }
+}
+
 /// Who took a decision.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -692,6 +706,20 @@ pub struct Summary {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stage_names_are_the_journals() {
+        for stage in [
+            Stage::Prepare,
+            Stage::Reset,
+            Stage::Evaluate,
+            Stage::Result,
+            Stage::Fault,
+            Stage::Paused,
+        ] {
+            assert_eq!(serde_json::to_value(stage).unwrap(), stage.name());
+        }
+    }
 
     fn entry(i: u64) -> Entry {
         Entry::EvaluationStarted {
